@@ -1,0 +1,1 @@
+"""Camera rigs: reading and writing calibration files."""

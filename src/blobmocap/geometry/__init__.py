@@ -1,0 +1,1 @@
+"""Camera model, rays and rigid transforms."""

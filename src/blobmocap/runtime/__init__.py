@@ -1,0 +1,1 @@
+"""All concurrency lives here; the stages know nothing about it."""
