@@ -1,0 +1,181 @@
+"""The one ``blobmocap`` command, a subcommand per job (ARCHITECTURE.md rule 9).
+
+Heavy imports live inside the subcommands so that ``--help`` is instant. Bad input
+ends in one line ``blobmocap: error: <where>: <problem>`` and exit code 2; a traceback
+is a bug (set BLOBMOCAP_STRICT=1 to see one anyway).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from importlib import resources
+from pathlib import Path
+
+from blobmocap.errors import InputError
+
+DEMO_CLIP = "cmu_131_01_walk_30fps.bvh"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {v}")
+    return v
+
+
+def _color(text: str) -> tuple[str, tuple[int, int, int]]:
+    from blobmocap.conventions import COLOR_CLASSES  # noqa: PLC0415
+
+    try:
+        name, rgb = text.split("=", 1)
+        vals = tuple(int(x) for x in rgb.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected CLASS=R,G,B, got {text!r}") from None
+    if name not in COLOR_CLASSES:
+        raise argparse.ArgumentTypeError(f"unknown colour class {name!r} (one of {', '.join(COLOR_CLASSES)})")
+    if len(vals) != 3 or not all(0 <= v <= 255 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected three values 0-255 in {text!r}")
+    return name, vals  # type: ignore[return-value]
+
+
+def _writable_dir(path: Path) -> Path:
+    """Create ``path`` (and parents) and check that files can be written there."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".blobmocap-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(path, f"output folder is not writable ({exc.strerror or exc})") from None
+    return path
+
+
+# -- synth -------------------------------------------------------------------------
+def _add_synth(sub) -> None:
+    p = sub.add_parser(
+        "synth",
+        help="render a synthetic multi-camera session from a real mocap clip",
+        description="Render the studio subject, animated by a mocap clip (BVH), seen by N calibrated cameras, "
+        "into a session folder with ground truth.",
+    )
+    p.add_argument("--bvh", type=Path, required=True, help="mocap clip (BVH) that drives the subject")
+    p.add_argument("--out", type=Path, required=True, help="session folder to write (created if missing)")
+    p.add_argument("--cameras", type=_positive_int, default=4, help="number of cameras (default: 4)")
+    p.add_argument("--seconds", type=_positive_float, default=None, help="seconds to render (default: the whole clip)")
+    p.add_argument("--start", type=float, default=0.0, help="start time in the clip, s (default: 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed for camera placement and sensor noise (default: 0)")
+    p.add_argument("--fps", type=_positive_float, default=30.0, help="frame rate of the session (default: 30)")
+    p.add_argument("--height", type=_positive_float, default=1.70, help="subject height in metres (default: 1.70)")
+    p.add_argument("--units", default=None, help="clip units (m, cm, mm, inch or metres per unit; default: detected)")
+    p.add_argument("--images", action="store_true", help="write PNG frames (videos/<cam>/000000.png) instead of mp4")
+    p.add_argument(
+        "--color",
+        type=_color,
+        action="append",
+        default=[],
+        metavar="CLASS=R,G,B",
+        help="clothing colour of skin, shirt, trousers or socks (repeatable; default: the studio's)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_synth)
+
+
+def _render(bvh: Path, out: Path, *, cameras: int, seconds, start: float, seed: int, fps: float, height: float, units, images: bool, colors, quiet: bool) -> dict:
+    from blobmocap.body.retarget import load_motion  # noqa: PLC0415
+    from blobmocap.studio.subject import DEFAULT_COLORS_RGB  # noqa: PLC0415
+    from blobmocap.studio.synth import SynthConfig, synth_session  # noqa: PLC0415
+
+    if not bvh.is_file():
+        raise InputError(bvh, "mocap clip not found")
+    motion = load_motion(bvh, height_m=height, units=units)
+    motion = motion.resample(fps)
+    duration = len(motion.joints) / fps
+    if start < 0 or start >= duration:
+        raise InputError(bvh, f"--start {start} s is outside the clip (0 to {duration:.2f} s)")
+    motion = motion.window(start, seconds if seconds is not None else duration - start)
+    _writable_dir(out)
+    col = dict(DEFAULT_COLORS_RGB)
+    col.update(dict(colors))
+    cfg = SynthConfig(n_cameras=cameras, seed=seed, fps=fps, images=images, height_m=height, colors_rgb=col)
+    return synth_session(motion.joints, out, cfg, source=str(bvh.name), progress=not quiet)
+
+
+def _run_synth(args) -> int:
+    summary = _render(
+        args.bvh, args.out, cameras=args.cameras, seconds=args.seconds, start=args.start, seed=args.seed,
+        fps=args.fps, height=args.height, units=args.units, images=args.images, colors=args.color, quiet=args.quiet,
+    )
+    print(f"wrote {args.out}: {summary['frames']} frames x {len(summary['cameras'])} cameras ({summary['seconds']:.1f} s), {summary['placement']}")
+    return 0
+
+
+# -- demo --------------------------------------------------------------------------
+def _add_demo(sub) -> None:
+    p = sub.add_parser("demo", help="render a short session from the clip shipped in the package")
+    p.add_argument("--out", type=Path, default=Path("demo_session"), help="session folder (default: demo_session)")
+    p.add_argument("--seconds", type=_positive_float, default=4.0, help="seconds to render (default: 4)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args) -> int:
+    clip = resources.files("blobmocap") / "data" / DEMO_CLIP
+    with resources.as_file(clip) as bvh:
+        summary = _render(
+            Path(bvh), args.out, cameras=4, seconds=args.seconds, start=0.0, seed=0, fps=30.0, height=1.70,
+            units=None, images=False, colors=[], quiet=args.quiet,
+        )
+    out = args.out
+    print(f"demo: rendered {summary['frames']} frames from {len(summary['cameras'])} cameras of a real CMU walk into {out}/")
+    for item in ("calibration.toml", "session.toml", "videos/", "background/", "colors/", "truth/blobs3d.csv", "truth/joints3d.csv"):
+        print(f"  {out}/{item}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (and still exit code 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="blobmocap", description="Marker-less multi-camera motion capture from coloured clothing.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_synth(sub)
+    _add_demo(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except InputError as exc:
+        if os.environ.get("BLOBMOCAP_STRICT") == "1":
+            raise
+        print(f"blobmocap: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("blobmocap: interrupted; outputs written so far are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
