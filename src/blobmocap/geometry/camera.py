@@ -104,7 +104,10 @@ class Camera:
         z = xyz @ self.R[2] + self.t[2]
         ok = np.isfinite(z) & (z > 1e-9)
         if np.any(ok):
-            uv, _ = cv2.projectPoints(xyz[ok][:, None, :], self._rvec, self.t, self.K, self.dist)
+            # Transform with the exact R here: cv2.Rodrigues rounds tiny rotations to zero.
+            xyz_cam = xyz[ok] @ self.R.T + self.t
+            zero = np.zeros(3)
+            uv, _ = cv2.projectPoints(xyz_cam[:, None, :], zero, zero, self.K, self.dist)
             out[ok] = uv.reshape(-1, 2)
         return out
 
