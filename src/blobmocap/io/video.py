@@ -89,10 +89,16 @@ def count_frames(path: Path) -> int:
     path = Path(path)
     if path.is_dir():
         return len(sorted(path.glob("*.png")))
-    n = 0
-    for _ in iter_frames(path):
-        n += 1
-    return n
+    # Count packets without decoding them (a decode pass would double the run time).
+    try:
+        container = av.open(str(path))
+    except (av.error.FFmpegError, OSError) as exc:
+        raise InputError(path, f"cannot open video ({exc.__class__.__name__}: {exc})") from None
+    with container:
+        if not container.streams.video:
+            raise InputError(path, "no video stream in file")
+        stream = container.streams.video[0]
+        return sum(1 for packet in container.demux(stream) if packet.size > 0)
 
 
 def iter_frames(path: Path) -> Iterator[np.ndarray]:

@@ -77,14 +77,17 @@ def render_room(cam: Camera, seed: int = 0) -> RoomView:
     p = o + d * t[..., None]
     img = np.zeros(d.shape, np.float32)
 
-    # Floor: boards 0.18 m wide along x, each with its own tone, grain along the board.
+    # Floor: grey vinyl tiles 0.5 m square, each with its own tone, mottled, dark seams.
+    # (A wooden floor is skin-coloured: a hand over it looks like the floor's shadow to
+    # background subtraction. Capture rooms use neutral floors; so does the studio.)
     fl = surf == 0
     px, py = p[..., 0][fl], p[..., 1][fl]
-    board = np.floor(py / 0.18)
-    tone = 0.85 + 0.15 * np.sin(board * 12.9898) * np.cos(board * 78.233)
-    grain = 0.06 * _sample(fine, px * 3.0, py * 40.0, 8.0) + 0.05 * _sample(coarse, px, py, 20.0)
-    seam = np.where(np.abs(py / 0.18 - np.round(py / 0.18)) < 0.03, 0.7, 1.0)
-    base = np.array([95, 128, 158], np.float32)  # warm light wood, BGR
+    tile = np.floor(px / 0.5) * 31 + np.floor(py / 0.5)
+    tone = 0.9 + 0.1 * np.sin(tile * 12.9898) * np.cos(tile * 78.233)
+    grain = 0.07 * _sample(fine, px * 4.0, py * 4.0, 30.0) + 0.05 * _sample(coarse, px, py, 20.0)
+    on_seam = (np.abs(px / 0.5 - np.round(px / 0.5)) < 0.012) | (np.abs(py / 0.5 - np.round(py / 0.5)) < 0.012)
+    seam = np.where(on_seam, 0.75, 1.0)
+    base = np.array([128, 128, 124], np.float32)  # neutral grey, BGR
     floor_val = (tone + grain) * seam
     # Soft overhead light: brighter under the middle of the room.
     light = 0.75 + 0.35 * np.exp(-(px**2 + py**2) / (2 * 2.2**2))

@@ -1,0 +1,345 @@
+"""Background subtraction against a learnt background image (METHOD.md §2 "a background
+image per camera, the background-subtraction threshold"; §3 step 1).
+
+Per camera a :class:`BackgroundModel` holds the mean empty-room image, a per-pixel noise
+scale and one threshold in units of that scale. A pixel is foreground when its colour
+is farther from the background than the threshold and it is not a shadow; a small
+opening removes speckle; :func:`bounding_rect` gives the rectangle that step 2 of §3
+searches.
+
+Our choices **[our choice]**, each documented where it is made: the noise model (one
+image: robust MAD of a high-pass residual; several: per-pixel spread floored by the
+global level), the threshold from a target false-positive rate (no per-session tuning),
+shadow suppression (a Horprasert-style brightness/chromaticity test), and the rectangle
+(the largest region plus the regions near it).
+
+Images are ``(H, W, 3) uint8`` BGR (conventions.py); colour distances are Euclidean in
+BGR, DN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from blobmocap.errors import InputError
+from blobmocap.types import ImageSize
+
+#: Target false-positive rate per pixel (before the opening) on empty-room frames.
+FP_RATE: float = 1e-4
+#: With one background image there is no second frame to measure the noise's tails on;
+#: the Gaussian (chi-square, 3 dof) threshold is multiplied by this (on k²).
+TAIL_MARGIN: float = 1.5
+#: The global noise estimate never goes below this (DN): quantisation and the noise
+#: that a high-pass residual misses (demosaicing and compression correlate neighbours).
+SIGMA_FLOOR: float = 1.0
+#: One background image: camera jitter of this many pixels adds |gradient| x jitter to a
+#: pixel's noise, so strong edges of the room do not flicker into the foreground.
+JITTER_PX: float = 0.1
+#: Shadow: a pixel whose brightness relative to the background (alpha, the projection of
+#: its colour onto the background colour) lies in this range ...
+SHADOW_RATIO: tuple[float, float] = (0.4, 0.95)
+#: ... and whose colour is within this fraction of the dimmed background's length of the
+#: dimmed background colour (about 3 degrees of hue), combined in quadrature with ...
+SHADOW_CHROMA_TOL: float = 0.05
+#: ... the noise allowance of that test, in sigmas: a true shadow pixel's distance to
+#: alpha·B is noise in 2 dimensions (99 % within 3.03 sigma). Tighter than the k of the
+#: change test, so unsaturated colours before a grey wall (skin) are not taken as shadow;
+#: the few shadow pixels it misses are speckle that the opening removes.
+SHADOW_NOISE_K: float = 3.0
+#: Side (px) of the square structuring element of the opening that drops speckle.
+OPEN_PX: int = 3
+#: :func:`bounding_rect`: regions whose box is within this fraction of (H + W) / 2 of
+#: the body's box are part of it.
+GAP_FRAC: float = 0.1
+#: Leave-one-out folds used to measure the false-positive tail with several images.
+MAX_FOLDS: int = 8
+
+
+def _chi2_3_isf(p: float) -> float:
+    """The x at which the chi-square distribution with 3 degrees of freedom has survival
+    probability p (bisection on sf(x) = erfc(sqrt(x/2)) + sqrt(2x/pi) exp(-x/2))."""
+    lo, hi = 0.0, 400.0
+    for _ in range(100):
+        x = 0.5 * (lo + hi)
+        sf = math.erfc(math.sqrt(x / 2)) + math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
+        lo, hi = (x, hi) if sf > p else (lo, x)
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True, eq=False)
+class BackgroundModel:
+    """The empty room seen by one camera.
+
+    mean : (H, W, 3) float32 BGR, DN, the background colour.
+    sigma : (H, W) float32 DN, the standard deviation per channel of (new empty-room
+        frame − mean) at each pixel (so |frame − mean|² / sigma² is chi-square with 3
+        degrees of freedom under Gaussian noise).
+    k : float, the threshold in units of sigma: foreground when |frame − mean| > k·sigma.
+    n_images : how many images it was learnt from.
+    """
+
+    mean: np.ndarray
+    sigma: np.ndarray
+    k: float
+    n_images: int = 1
+    # Precomputed for foreground_mask (not part of the model's identity).
+    _thr2: np.ndarray = field(init=False, repr=False)
+    _mean2: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        mean = np.ascontiguousarray(self.mean, dtype=np.float32)
+        sigma = np.ascontiguousarray(self.sigma, dtype=np.float32)
+        if mean.ndim != 3 or mean.shape[2] != 3:
+            raise ValueError(f"mean: expected (H, W, 3), got {mean.shape}")
+        if sigma.shape != mean.shape[:2]:
+            raise ValueError(f"sigma: expected {mean.shape[:2]}, got {sigma.shape}")
+        if not (np.all(sigma > 0) and math.isfinite(self.k) and self.k > 0):
+            raise ValueError("sigma and k must be positive and finite")
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "sigma", sigma)
+        object.__setattr__(self, "_thr2", (np.float32(self.k) * sigma) ** 2)
+        object.__setattr__(self, "_mean2", np.maximum(np.einsum("hwc,hwc->hw", mean, mean), 1.0))
+
+    @property
+    def size(self) -> ImageSize:
+        return ImageSize(*self.mean.shape[:2])
+
+
+def _check_images(images: list[np.ndarray]) -> list[np.ndarray]:
+    if len(images) == 0:
+        raise ValueError("images: expected at least one background image")
+    out = []
+    for j, im in enumerate(images):
+        a = np.asarray(im)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"images[{j}]: expected (H, W, 3) uint8 BGR, got {a.shape} {a.dtype}")
+        if a.shape != np.shape(images[0]):
+            raise ValueError(f"images[{j}]: expected {np.shape(images[0])} like images[0], got {a.shape}")
+        out.append(a)
+    return out
+
+
+def _mad_sigma(x: np.ndarray) -> float:
+    """Robust standard deviation: 1.4826 x the median absolute deviation."""
+    x = x.ravel()
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
+
+
+# The 8-neighbour high-pass x - mean(neighbours): for white noise of std s its std is
+# s * sqrt(1 + 1/8), so the noise is recovered exactly from a texture-free region.
+_HIGH_PASS = np.full((3, 3), -1.0 / 8.0, np.float32)
+_HIGH_PASS[1, 1] = 1.0
+_HIGH_PASS_GAIN = math.sqrt(1.0 + 1.0 / 8.0)
+
+
+def _fit(stack: np.ndarray, jitter_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (H, W, 3) float32 and sigma (H, W) float32 of (N, H, W, 3) float32 images."""
+    n = stack.shape[0]
+    mean = stack.mean(axis=0)
+    if n == 1:
+        # One image: the noise from the image itself, robustly (edges and texture are a
+        # minority of pixels and MAD ignores them), plus a jitter term at edges.
+        hp = cv2.filter2D(mean, -1, _HIGH_PASS, borderType=cv2.BORDER_REFLECT)
+        s_glob = max(_mad_sigma(hp) / _HIGH_PASS_GAIN, SIGMA_FLOOR)
+        grey = mean.mean(axis=2)
+        gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+        gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+        var = s_glob**2 + (jitter_px**2) * (gx * gx + gy * gy)
+    else:
+        dev = stack - mean
+        # Per-pixel variance pooled over channels and a 3x3 neighbourhood (unbiased; 27 (N-1)
+        # degrees of freedom, so a few images give a steady estimate), floored by the
+        # global level.
+        var_pix = np.einsum("nhwc,nhwc->hw", dev, dev) / (3.0 * (n - 1))
+        var_pix = cv2.blur(var_pix, (3, 3), borderType=cv2.BORDER_REFLECT)
+        s_glob = max(_mad_sigma(dev * math.sqrt(n / (n - 1))), SIGMA_FLOOR)
+        var = np.maximum(var_pix, s_glob**2)
+    # A new frame differs from the *mean* by its own noise plus the mean's (var / n).
+    sigma = np.sqrt(var * (1.0 + 1.0 / n)).astype(np.float32)
+    return mean.astype(np.float32), sigma
+
+
+def learn_background(
+    images: list[np.ndarray],
+    *,
+    fp_rate: float = FP_RATE,
+    jitter_px: float = JITTER_PX,
+) -> BackgroundModel:
+    """Learn one camera's background model from one or several empty-room images.
+
+    images : list of N >= 1 arrays (H, W, 3) uint8 BGR, all the same size.
+    fp_rate : target false-positive rate per pixel before the opening.
+    jitter_px : one image only: assumed camera jitter (px), see JITTER_PX.
+
+    Noise (sigma): one image — the robust (MAD) standard deviation of an 8-neighbour
+    high-pass residual of the image, corrected for the filter's gain, plus jitter x
+    |gradient| at edges; several — the per-pixel spread over the images, floored by the
+    global (MAD) level; either way at least SIGMA_FLOOR, and inflated by (1 + 1/N) for
+    the mean's own noise.
+
+    Threshold (k): the chi-square (3 dof) quantile at 1 - fp_rate, i.e. Gaussian noise
+    would give that false-positive rate. One image: times TAIL_MARGIN (real noise has
+    heavier tails and there is no second frame to measure them on). Several images:
+    leave-one-out — a model from the other images is applied to each held-out image and
+    k² is raised to the empirical (1 - fp_rate) quantile where the tails are heavier.
+    """
+    imgs = _check_images(images)
+    if not 0 < fp_rate < 0.5:
+        raise ValueError(f"fp_rate: expected in (0, 0.5), got {fp_rate}")
+    stack = np.stack(imgs).astype(np.float32)
+    n = stack.shape[0]
+    mean, sigma = _fit(stack, jitter_px)
+    k2 = _chi2_3_isf(fp_rate)
+    if n == 1:
+        k2 *= TAIL_MARGIN
+    else:
+        scores = []
+        for j in range(min(n, MAX_FOLDS)):
+            m_j, s_j = _fit(np.delete(stack, j, axis=0), jitter_px)
+            d = stack[j] - m_j
+            scores.append((np.einsum("hwc,hwc->hw", d, d) / (s_j * s_j)).ravel())
+        k2 = max(k2, float(np.quantile(np.concatenate(scores), 1.0 - fp_rate)))
+    return BackgroundModel(mean, sigma, math.sqrt(k2), n)
+
+
+_ONES3 = np.ones((1, 3), np.float32)
+
+
+def foreground_mask(
+    model: BackgroundModel,
+    image: np.ndarray,
+    *,
+    shadow_ratio: tuple[float, float] = SHADOW_RATIO,
+    shadow_chroma_tol: float = SHADOW_CHROMA_TOL,
+    open_px: int = OPEN_PX,
+) -> np.ndarray:
+    """Foreground pixels of one frame (METHOD.md §3 step 1).
+
+    image : (H, W, 3) uint8 BGR, the model's size.
+    shadow_ratio, shadow_chroma_tol : the shadow test (SHADOW_RATIO, SHADOW_CHROMA_TOL);
+        ``shadow_ratio=None`` turns shadow suppression off.
+    open_px : side of the opening's square element, px (0 or 1: no opening).
+    Returns (H, W) bool.
+
+    A pixel I with background colour B is *changed* when |I − B|² > (k·sigma)². It is a
+    *shadow*, not foreground, when it is a dimmed copy of the background: its brightness
+    alpha = I·B / |B|² lies in ``shadow_ratio`` and its distance to alpha·B (the
+    chromaticity distortion, sqrt(|I|² − (I·B)² / |B|²)) is at most
+    sqrt((SHADOW_NOISE_K sigma)² + (shadow_chroma_tol alpha|B|)²). Darker than 0.4 is not a soft shadow but likely
+    dark cloth. A colour close to a dimmed background (unsaturated skin before a grey
+    wall) can still be lost to this test — the price of dropping the subject's shadows;
+    the studio's grey floor and off-white walls keep skin at about 0.14-0.25 relative
+    chromaticity distortion, well outside the tolerance.
+    """
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.shape != model.mean.shape:
+        raise ValueError(f"image: expected {model.mean.shape} uint8 BGR, got {img.shape} {img.dtype}")
+    f = img.astype(np.float32)
+    # |I|² and I·B per pixel (two channel sums) give both tests without a difference image.
+    ii = cv2.transform(cv2.multiply(f, f), _ONES3)
+    ib = cv2.transform(cv2.multiply(f, model.mean), _ONES3)
+    d2 = cv2.add(cv2.scaleAdd(ib, -2.0, ii), model._mean2)  # |I - B|²
+    mask = cv2.compare(d2, model._thr2, cv2.CMP_GT)  # uint8 0 / 255
+    if shadow_ratio is not None:
+        # The shadow test only on the changed pixels (a small part of a frame).
+        idx = np.flatnonzero(mask)
+        if idx.size:
+            ii_c, ib_c = ii.ravel()[idx], ib.ravel()[idx]
+            bb_c, sig_c = model._mean2.ravel()[idx], model.sigma.ravel()[idx]
+            alpha = ib_c / bb_c
+            cd2 = ii_c - ib_c * alpha  # |I - alpha B|², the chromaticity distortion
+            tol2 = (SHADOW_NOISE_K * sig_c) ** 2 + (shadow_chroma_tol * shadow_chroma_tol) * (alpha * alpha) * bb_c
+            shadow = (alpha >= shadow_ratio[0]) & (alpha <= shadow_ratio[1]) & (cd2 <= tol2)
+            mask.ravel()[idx[shadow]] = 0
+    if open_px > 1:
+        kernel = np.ones((open_px, open_px), np.uint8)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+    return mask.astype(bool)
+
+
+def bounding_rect(mask: np.ndarray, *, gap_frac: float = GAP_FRAC) -> tuple[int, int, int, int] | None:
+    """The foreground's bounding rectangle (METHOD.md §3 step 1).
+
+    mask : (H, W) bool, e.g. from :func:`foreground_mask`.
+    Returns (x0, y0, x1, y1) int px, columns x0..x1-1 and rows y0..y1-1 (x1, y1
+    exclusive, so ``image[y0:y1, x0:x1]`` is the rectangle), or None when there is no
+    foreground.
+
+    The body is the largest 8-connected region plus every region whose box comes within
+    ``gap_frac`` x (H + W) / 2 of the body's box (repeated until nothing is added): hands
+    and feet come apart from the torso where a forearm is thin or a shin is in shadow,
+    while a stray region far away (a moved chair, a flicker) stays out.
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2 or m.dtype != bool:
+        raise ValueError(f"mask: expected (H, W) bool, got {m.shape} {m.dtype}")
+    n, _, stats, _ = cv2.connectedComponentsWithStats(m.view(np.uint8), connectivity=8)
+    if n <= 1:
+        return None
+    st = stats[1:]
+    boxes = np.stack([st[:, 0], st[:, 1], st[:, 0] + st[:, 2], st[:, 1] + st[:, 3]], axis=1)
+    gap = gap_frac * (m.shape[0] + m.shape[1]) / 2.0
+    inside = np.zeros(len(st), bool)
+    inside[int(np.argmax(st[:, cv2.CC_STAT_AREA]))] = True
+    while True:
+        x0, y0 = boxes[inside, 0].min(), boxes[inside, 1].min()
+        x1, y1 = boxes[inside, 2].max(), boxes[inside, 3].max()
+        dx = np.maximum(0, np.maximum(x0 - boxes[:, 2], boxes[:, 0] - x1))
+        dy = np.maximum(0, np.maximum(y0 - boxes[:, 3], boxes[:, 1] - y1))
+        near = ~inside & (np.hypot(dx, dy) <= gap)
+        if not near.any():
+            return int(x0), int(y0), int(x1), int(y1)
+        inside |= near
+
+
+def _read_bgr(path: Path) -> np.ndarray:
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(path, "cannot read the image")
+    return img
+
+
+def load_backgrounds(
+    background_dir: str | Path,
+    camera_names: list[str] | tuple[str, ...],
+    *,
+    size: ImageSize | None = None,
+    fp_rate: float = FP_RATE,
+) -> dict[str, BackgroundModel]:
+    """Learn the background model of every camera from a session's ``background/`` folder.
+
+    Reads ``background/<cam>.png`` or, when that does not exist, ``background/<cam>/*.png``
+    (several empty-room frames). ``size``: resize the images (INTER_AREA) to the size the
+    tracker works at before learning, so the noise is measured at that resolution.
+    Returns camera name → BackgroundModel. Raises InputError naming the missing folder or
+    file, an unreadable image, or images of different sizes.
+    """
+    root = Path(background_dir)
+    if not root.is_dir():
+        raise InputError(root, "background folder not found (expected background/<cam>.png)")
+    out = {}
+    for cam in camera_names:
+        file = root / f"{cam}.png"
+        folder = root / cam
+        if file.is_file():
+            files = [file]
+        elif folder.is_dir() and any(folder.glob("*.png")):
+            files = sorted(folder.glob("*.png"))
+        else:
+            raise InputError(file, f"background image of camera {cam!r} not found (nor {folder}/*.png)")
+        imgs = []
+        for f in files:
+            img = _read_bgr(f)
+            if imgs and img.shape != imgs[0].shape:
+                raise InputError(f, f"size {img.shape[1]}x{img.shape[0]} differs from {files[0].name}'s "
+                                    f"{imgs[0].shape[1]}x{imgs[0].shape[0]}")
+            imgs.append(img)
+        if size is not None and imgs[0].shape[:2] != tuple(size):
+            imgs = [cv2.resize(im, (size.width, size.height), interpolation=cv2.INTER_AREA) for im in imgs]
+        out[cam] = learn_background(imgs, fp_rate=fp_rate)
+    return out
