@@ -124,6 +124,63 @@ def _run_synth(args) -> int:
     return 0
 
 
+# -- learn-colors ------------------------------------------------------------------
+def _add_learn_colors(sub) -> None:
+    p = sub.add_parser(
+        "learn-colors",
+        help="learn the eq. 1 colour models from SESSION/colors/ and write SESSION/colors.toml",
+        description="Fit the colour models of skin, shirt, trousers and socks from the patches in "
+        "SESSION/colors/<class>/*.png, choose thresholds from the training errors, print a separability "
+        "report and write SESSION/colors.toml.",
+    )
+    p.add_argument("session", type=Path, help="session folder")
+    p.set_defaults(run=_run_learn_colors)
+
+
+def _run_learn_colors(args) -> int:
+    from blobmocap.colour import learn_colour_model, load_patches, save_colour_model, separability_report  # noqa: PLC0415
+    from blobmocap.io.session import session_paths  # noqa: PLC0415
+
+    paths = session_paths(args.session)
+    patches = load_patches(paths.colors)
+    model = learn_colour_model(patches)
+    report, _ = separability_report(model, patches)
+    print(report)
+    save_colour_model(model, paths.colors_model)
+    print(f"wrote {paths.colors_model}")
+    return 0
+
+
+# -- process -----------------------------------------------------------------------
+def _add_process(sub) -> None:
+    p = sub.add_parser(
+        "process",
+        help="track, fuse and fit every frame of a session; write SESSION/output/",
+        description="Run the method (colour blobs in every view, 3-D fusion, analytic IK) on every frame of a "
+        "session folder and write blobs2d.csv, blobs3d.csv, joints3d.csv, pose.csv, motion.bvh, motion.trc and "
+        "motion.c3d to SESSION/output/. Learns the colour models first when SESSION/colors.toml is missing.",
+    )
+    p.add_argument("session", type=Path, help="session folder")
+    p.add_argument("--overlay", action="store_true", help="also write output/overlay/<cam>.png and .mp4 (crosses on the blobs)")
+    p.add_argument("--max-frames", type=_positive_int, default=None, help="process only the first N frames (default: all)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_process)
+
+
+def _run_process(args) -> int:
+    from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
+
+    summary = process_session(
+        args.session, ProcessConfig(overlay=args.overlay, progress=not args.quiet, max_frames=args.max_frames)
+    )
+    rate = summary.frames / summary.seconds if summary.seconds > 0 else float("nan")
+    print(f"processed {summary.frames} frames x {len(summary.cameras)} cameras in {summary.seconds:.1f} s "
+          f"({rate:.1f} frame-sets/s, decode included); wrote {Path(args.session) / 'output'}/")
+    if summary.warnings:
+        print(f"{len(summary.warnings)} warning(s); see output/summary.json")
+    return 0
+
+
 # -- demo --------------------------------------------------------------------------
 def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="render a short session from the clip shipped in the package")
@@ -158,6 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="blobmocap", description="Marker-less multi-camera motion capture from coloured clothing.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_synth(sub)
+    _add_learn_colors(sub)
+    _add_process(sub)
     _add_demo(sub)
     return parser
 

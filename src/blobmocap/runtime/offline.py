@@ -1,0 +1,282 @@
+"""The offline runner: every frame of a session folder through the stages, in order.
+
+This is the only place that knows about files, progress bars and the order of stages;
+the stages themselves are pure (ARCHITECTURE.md). Offline mode is deterministic: every
+frame is processed, none dropped.
+
+    videos ─► Track2D (one per camera) ─► ResolveSides ─► Fuse3D (blobs) ─┐
+                                                     └─► Fuse3D (cuffs) ─┴► PoseStage
+
+Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
+killed run keeps what it finished; motion.c3d and summary.json are written at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from blobmocap.conventions import BLOB_LABELS, BLOBS, DOFS, JOINTS, time_us, xyz_columns
+from blobmocap.errors import InputError
+from blobmocap.types import Blobs2D, Blobs3D
+
+
+@dataclass(frozen=True)
+class ProcessConfig:
+    overlay: bool = False
+    progress: bool = True
+    max_frames: int | None = None
+    internal_width: int = 320
+    use_cuffs: bool = True
+
+
+@dataclass
+class RunSummary:
+    frames: int = 0
+    cameras: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def warn(self, text: str) -> None:
+        self.warnings.append(text)
+        print(f"blobmocap: warning: {text}", file=sys.stderr)
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counts[key] = self.counts.get(key, 0) + n
+
+
+def _open_videos(paths, rig):
+    from blobmocap.io.video import find_video, iter_frames, count_frames  # noqa: PLC0415
+
+    sources = []
+    counts = []
+    for cam in rig:
+        p = find_video(paths.videos, cam.name)
+        if p is None:
+            raise InputError(paths.videos, f"no video for camera {cam.name} (expected {cam.name}.mp4 or {cam.name}/*.png)")
+        n = count_frames(p)
+        if n == 0:
+            raise InputError(p, "camera has no frames")
+        first = next(iter(iter_frames(p)))
+        if first is None or first.shape[:2] != tuple(cam.size):
+            got = "unreadable" if first is None else f"{first.shape[1]}x{first.shape[0]}"
+            raise InputError(p, f"frame size {got} disagrees with the calibration ({cam.size.width}x{cam.size.height})")
+        sources.append(p)
+        counts.append(n)
+    if len(set(counts)) > 1:
+        detail = ", ".join(f"{c.name}: {n}" for c, n in zip(rig, counts))
+        raise InputError(paths.videos, f"cameras have different frame counts ({detail})")
+    return sources, counts[0]
+
+
+def _colour_lut(paths, summary: RunSummary):
+    from blobmocap.colour import (  # noqa: PLC0415
+        build_lut,
+        learn_colour_model,
+        load_colour_model,
+        load_patches,
+        save_colour_model,
+        separability_report,
+    )
+
+    if paths.colors_model.exists():
+        model = load_colour_model(paths.colors_model)
+    else:
+        patches = load_patches(paths.colors)
+        model = learn_colour_model(patches)
+        save_colour_model(model, paths.colors_model)
+        report, _ = separability_report(model, patches)
+        for line in report.splitlines():
+            if line.lower().startswith("warning"):
+                summary.warn(line)
+    missing = [c for c in ("skin", "shirt", "socks") if c not in model.classes]
+    if missing:
+        raise InputError(paths.colors_model, f"colour model lacks class(es) {', '.join(missing)}")
+    return build_lut(model)
+
+
+def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
+    """Run the method on every frame of session ``root``; write ``root/output/``."""
+    from tqdm import tqdm  # noqa: PLC0415
+
+    from blobmocap.background import load_backgrounds  # noqa: PLC0415
+    from blobmocap.body.bvh_write import BvhWriter  # noqa: PLC0415
+    from blobmocap.body.model import BodyDims  # noqa: PLC0415
+    from blobmocap.calib.rig import load_rig  # noqa: PLC0415
+    from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+    from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
+    from blobmocap.io.session import read_session_info, session_paths  # noqa: PLC0415
+    from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.fuse3d import Fuse3D  # noqa: PLC0415
+    from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
+    from blobmocap.stages.sides import ResolveSides  # noqa: PLC0415
+    from blobmocap.stages.track2d import CUFFS, Track2D, Track2DConfig  # noqa: PLC0415
+    from blobmocap.types import ImageSize  # noqa: PLC0415
+
+    t_start = time.perf_counter()
+    paths = session_paths(root)
+    if not paths.calibration.exists():
+        raise InputError(paths.calibration, "calibration file not found")
+    rig = load_rig(paths.calibration)
+    info = read_session_info(paths.root)
+    summary = RunSummary(cameras=list(rig.names))
+    sources, n_frames = _open_videos(paths, rig)
+    if cfg.max_frames is not None:
+        n_frames = min(n_frames, cfg.max_frames)
+    lut = _colour_lut(paths, summary)
+    tcfg = Track2DConfig(internal_width=cfg.internal_width)
+    sizes = {c.name: ImageSize(round(c.size.height * cfg.internal_width / c.size.width), cfg.internal_width) for c in rig}
+    if not paths.background.is_dir():
+        raise InputError(paths.background, "background folder not found (one empty-room image per camera)")
+    first_size = next(iter(sizes.values()))
+    backgrounds = load_backgrounds(paths.background, list(rig.names), size=first_size)
+
+    trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
+    sides = ResolveSides().open(list(rig))
+    fuse_blobs = Fuse3D().open(list(rig))
+    fuse_cuffs = Fuse3D().open(list(rig))
+    if info.height_m is not None:
+        dims = BodyDims.from_height(info.height_m)
+    else:
+        dims = BodyDims.from_height(1.70)
+        summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming 1.70 m")
+    pose_stage = PoseStage().open(dims, PoseConfig())
+
+    out = paths.output
+    out.mkdir(parents=True, exist_ok=True)
+    fps = info.fps
+    w2d = CsvWriter(out / "blobs2d.csv", ["frame", "camera", *[f"{b}_{k}" for b in BLOBS for k in ("u", "v", "count", "R")]])
+    w3d = CsvWriter(out / "blobs3d.csv", ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS]])
+    wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
+    wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
+    wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS)])
+    bvh = BvhWriter(out / "motion.bvh", dims, fps)
+    trc = TrcWriter(out / "motion.trc", JOINTS, fps)
+    overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
+    if overlays:
+        (out / "overlay").mkdir(exist_ok=True)
+    all_joints = []
+    prev: Blobs3D | None = None
+    prev2: Blobs3D | None = None
+    iters = [iter_frames(p) for p in sources]
+    try:
+        for f in tqdm(range(n_frames), desc="process", unit="frame", disable=not cfg.progress, file=sys.stderr):
+            t_us = int(time_us(f, fps))
+            images = []
+            for c, it in zip(rig, iters):
+                img = next(it, None)
+                if img is None:
+                    summary.count(f"no_frame:{c.name}")
+                    if summary.counts[f"no_frame:{c.name}"] == 1:
+                        summary.warn(f"{c.name}: frame {f} missing or corrupt; the view is skipped where it has no frame")
+                images.append(img)
+            priors = _priors(rig, prev, prev2)
+            views = [tr.process(f, t_us, img, pr) for tr, img, pr in zip(trackers, images, priors)]
+            for v in views:
+                for fl in v.blobs.flags:
+                    summary.count(fl.split(":")[0])
+            views, side_flags = sides.process(views, prev, prev2)
+            for fl in side_flags:
+                summary.count(fl.rsplit(":", 1)[0] if fl.startswith("swap") else fl)
+            b3 = fuse_blobs.process([v.blobs for v in views])
+            cuffs = fuse_cuffs.process(
+                [Blobs2D(f, t_us, v.blobs.camera, v.cuffs_uv, v.cuffs_count, _cuff_rel(v.cuffs_count)) for v in views]
+            )
+            hints = np.where(cuffs.held[:, None], np.nan, cuffs.xyz) if cfg.use_cuffs else None
+            pose = pose_stage.process(b3, hints)
+            for fl in pose.flags:
+                summary.count(fl)
+            if np.all(b3.views == 0):
+                summary.count("frames_without_3d")
+            t = f / fps
+            for v in views:
+                bl = v.blobs
+                w2d.write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
+            xyz = np.where(np.isfinite(b3.xyz), b3.xyz, np.nan)
+            w3d.write([f, t, *xyz.ravel(), *b3.views.tolist()])
+            wc.write([f, t, *cuffs.xyz.ravel()])
+            wj.write([f, t, *pose.joints.ravel()])
+            wp.write([f, t, *pose.dofs])
+            bvh.write_frame(pose.dofs)
+            trc.write(pose.joints)
+            all_joints.append(pose.joints)
+            if overlays:
+                for c, img, v, ow in zip(rig, images, views, overlays):
+                    if img is not None:
+                        pic = draw_overlay(img, v, c.project(pose.joints))
+                        ow.write(pic)
+                        if f == n_frames // 2:
+                            cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
+            prev2, prev = prev, b3
+            summary.frames = f + 1
+    finally:
+        for w in (w2d, w3d, wj, wp, wc):
+            w.close()
+        bvh.close()
+        trc.close()
+        for ow in overlays:
+            ow.close()
+        if all_joints:
+            write_c3d(out / "motion.c3d", JOINTS, np.array(all_joints), fps)
+        summary.seconds = time.perf_counter() - t_start
+        (out / "summary.json").write_text(json.dumps(summary.__dict__, indent=2))
+    return summary
+
+
+def _cuff_rel(count: np.ndarray) -> np.ndarray:
+    from blobmocap.geometry.rays import reliability  # noqa: PLC0415
+
+    return reliability(count, 2)
+
+
+def _priors(rig, prev: Blobs3D | None, prev2: Blobs3D | None) -> list[np.ndarray | None]:
+    """Predicted blob positions in every view: the last fused 3-D blobs (+ velocity),
+    projected. Only blobs fused (not held) last frame predict anything."""
+    if prev is None:
+        return [None] * len(rig)
+    xyz = prev.xyz.copy()
+    if prev2 is not None:
+        vel = prev.xyz - prev2.xyz
+        xyz = np.where(np.isfinite(vel) & (prev2.views[:, None] > 0), xyz + vel, xyz)
+    xyz[prev.views == 0] = np.nan
+    return [c.project(xyz) for c in rig]
+
+
+_COLOURS = {
+    "torso": (255, 255, 255),
+    "head": (0, 0, 255),
+    "left_hand": (0, 255, 0),
+    "right_hand": (255, 0, 0),
+    "left_foot": (0, 255, 255),
+    "right_foot": (255, 0, 255),
+}
+
+
+def draw_overlay(image: np.ndarray, view, joints_uv: np.ndarray | None = None) -> np.ndarray:
+    """A picture like the seed's Fig. 2: crosses on the blobs labelled T, H, LH, RH, LF, RF,
+    the foreground rectangle, and the fitted skeleton (thin lines) when given."""
+    from blobmocap.body.model import PARTS  # noqa: PLC0415
+
+    pic = image.copy()
+    if view.rect is not None:
+        x0, y0, x1, y1 = view.rect
+        cv2.rectangle(pic, (x0, y0), (x1, y1), (200, 200, 200), 1)
+    if joints_uv is not None:
+        for _, _, a, b in PARTS:
+            pa, pb = joints_uv[JOINTS.index(a)], joints_uv[JOINTS.index(b)]
+            if np.all(np.isfinite(pa)) and np.all(np.isfinite(pb)):
+                cv2.line(pic, tuple(int(x) for x in pa), tuple(int(x) for x in pb), (0, 200, 255), 1, cv2.LINE_AA)
+    for i, name in enumerate(BLOBS):
+        u, v = view.blobs.uv[i]
+        if np.isfinite(u):
+            col = _COLOURS[name]
+            cv2.drawMarker(pic, (int(round(u)), int(round(v))), col, cv2.MARKER_CROSS, 14, 2)
+            cv2.putText(pic, BLOB_LABELS[name], (int(u) + 6, int(v) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1, cv2.LINE_AA)
+    return pic
