@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 DEMO = Path(__file__).resolve().parents[2] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
 
 
@@ -50,12 +48,9 @@ def test_malformed_bvh(tmp_path: Path) -> None:
     one_line_error(run("synth", "--bvh", str(bad), "--out", str(tmp_path / "s")), "broken.bvh")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere; a read-only folder cannot be simulated")
-def test_unwritable_output_folder(tmp_path: Path) -> None:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    one_line_error(run("synth", "--bvh", str(DEMO), "--out", str(ro / "s"), "--seconds", "0.1"), "not writable")
+def test_unwritable_output_folder() -> None:
+    # /proc refuses new folders even to root, so this runs everywhere (CI is root).
+    one_line_error(run("synth", "--bvh", str(DEMO), "--out", "/proc/blobmocap-test/s", "--seconds", "0.1"), "not writable")
 
 
 def test_output_path_is_a_file(tmp_path: Path) -> None:

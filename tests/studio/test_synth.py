@@ -13,6 +13,8 @@ from blobmocap.colour import build_lut, learn_colour_model, load_patches
 from blobmocap.conventions import BLOBS, COLOR_CLASSES, JOINTS, xyz_columns
 from blobmocap.io.csvio import read_csv
 from blobmocap.io.video import count_frames, iter_frames
+from blobmocap.studio.render import ray_capsule
+from blobmocap.studio.subject import pose_capsules
 
 DEMO = Path(__file__).resolve().parents[2] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
 
@@ -51,32 +53,41 @@ def _class_at(lut, img: np.ndarray, uv: np.ndarray) -> list[int]:
     return lut.identify(patch).ravel().tolist()
 
 
+def _centre_unoccluded(cam, joints: np.ndarray, blob: int, centre: np.ndarray) -> bool:
+    """True when the first body surface on the camera ray through the blob centre
+    belongs to that blob (the renderer's own capsules, ray-cast independently here)."""
+    caps = pose_capsules(joints)
+    o = cam.center
+    d = centre - o
+    d = (d / np.linalg.norm(d))[None]
+    ts = np.array([ray_capsule(o, d, caps.a[i], caps.b[i], caps.radius[i])[0][0] for i in range(len(caps.radius))])
+    return bool(np.isfinite(ts.min()) and caps.blob[int(np.argmin(ts))] == blob)
+
+
 def test_truth_agrees_with_pixels(session: Path) -> None:
-    """The projected head centre lands on skin, the feet on socks, where visible."""
+    """The projected head centre lands on skin, the feet on socks, where not occluded."""
     rig = load_rig(session / "calibration.toml")
     model = learn_colour_model(load_patches(session / "colors"))
     lut = build_lut(model)
     skin, socks = model.classes.index("skin"), model.classes.index("socks")
     _, blobs = read_csv(session / "truth" / "blobs3d.csv")
     xyz = blobs[:, 2:].reshape(-1, len(BLOBS), 3)
-    vis_cols, vis = read_csv(session / "truth" / "visibility.csv")
-    # visibility.csv: frame, camera (name, read as NaN), then visible pixels per blob
-    checks = {"head": [0, 0], "left_foot": [0, 0], "right_foot": [0, 0]}
+    _, joints = read_csv(session / "truth" / "joints3d.csv")
+    joints = joints[:, 2:].reshape(-1, len(JOINTS), 3)
     want = {"head": skin, "left_foot": socks, "right_foot": socks}
-    for ci, cam in enumerate(rig):
+    checks = {name: [0, 0] for name in want}
+    for cam in rig:
         for f, img in enumerate(iter_frames(session / "videos" / f"{cam.name}.mp4")):
-            row = vis[f * len(rig) + ci]
             for name in checks:
                 b = BLOBS.index(name)
-                # "not occluded": at least 60 % of the part's pixels seen as in most frames
-                if row[2 + b] < 0.6 * np.median(vis[ci :: len(rig), 2 + b]):
+                if not _centre_unoccluded(cam, joints[f], b, xyz[f, b]):
                     continue
                 uv = cam.project(xyz[f, b][None])[0]
                 checks[name][1] += 1
                 checks[name][0] += want[name] in _class_at(lut, img, uv)
     for name, (hit, total) in checks.items():
         assert total > 100, name
-        assert hit / total > 0.9, f"{name}: {hit}/{total} projected centres on the right colour"
+        assert hit / total > 0.95, f"{name}: {hit}/{total} projected centres on the right colour"
 
 
 def test_rendering_is_deterministic(tmp_path: Path) -> None:

@@ -4,8 +4,8 @@ This is the only place that knows about files, progress bars and the order of st
 the stages themselves are pure (ARCHITECTURE.md). Offline mode is deterministic: every
 frame is processed, none dropped.
 
-    videos ─► Track2D (one per camera) ─► ResolveSides ─► Fuse3D (blobs) ─┐
-                                                     └─► Fuse3D (cuffs) ─┴► PoseStage
+    videos ─► Track2D (one per camera) ─► Associate ─► Fuse3D (blobs) ─┐
+                                                  └─► Fuse3D (cuffs) ─┴► PoseStage
 
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
 killed run keeps what it finished; motion.c3d and summary.json are written at the end.
@@ -102,52 +102,127 @@ def _colour_lut(paths, summary: RunSummary):
     return build_lut(model)
 
 
-def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
-    """Run the method on every frame of session ``root``; write ``root/output/``."""
-    from tqdm import tqdm  # noqa: PLC0415
+@dataclass(frozen=True)
+class FrameResult:
+    views: list  # Tracked2D per camera
+    blobs2d: list  # associated Blobs2D per camera
+    blobs3d: Blobs3D
+    cuffs3d: Blobs3D
+    pose: object  # types.Pose
+    flags: tuple[str, ...]
 
+
+class FramePipeline:
+    """The stages of one frame-set, wired together (used offline and by the benchmarks).
+
+    Single-threaded and deterministic; the live and Ray runners will run the same stage
+    objects concurrently.
+    """
+
+    def open(self, rig, lut, backgrounds, dims, height_m: float, internal_width: int = 320) -> "FramePipeline":
+        from blobmocap.stages.associate import Associate  # noqa: PLC0415
+        from blobmocap.stages.fuse3d import Fuse3D  # noqa: PLC0415
+        from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
+        from blobmocap.stages.track2d import Track2D, Track2DConfig  # noqa: PLC0415
+
+        self.rig = rig
+        tcfg = Track2DConfig(internal_width=internal_width)
+        self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
+        self.associate = Associate().open(list(rig), height_m=height_m)
+        self.fuse_labels = Fuse3D().open(list(rig))  # torso and head, as each view labels them
+        self.fuse_blobs = Fuse3D().open(list(rig))
+        self.fuse_cuffs = Fuse3D().open(list(rig))
+        self.pose = PoseStage().open(dims, PoseConfig())
+        self.prev: Blobs3D | None = None
+        self.prev2: Blobs3D | None = None
+        return self
+
+    def close(self) -> None:
+        for st in (*self.trackers, self.associate, self.fuse_labels, self.fuse_blobs, self.fuse_cuffs, self.pose):
+            st.close()
+
+    def _prediction(self) -> np.ndarray | None:
+        """Blobs expected this frame: last fused position + velocity (NaN where unseen)."""
+        prev, prev2 = self.prev, self.prev2
+        if prev is None:
+            return None
+        xyz = prev.xyz.copy()
+        if prev2 is not None:
+            vel = prev.xyz - prev2.xyz
+            xyz = np.where(np.isfinite(vel) & (prev2.views[:, None] > 0), xyz + vel, xyz)
+        xyz[prev.views == 0] = np.nan
+        return xyz
+
+    def process(self, frame: int, t_us: int, images: list, use_cuffs: bool = True) -> FrameResult:
+        from blobmocap.geometry.rays import reliability  # noqa: PLC0415
+
+        pred = self._prediction()
+        priors = [None] * len(self.rig) if pred is None else [c.project(pred) for c in self.rig]
+        views = [tr.process(frame, t_us, img, pr) for tr, img, pr in zip(self.trackers, images, priors)]
+        flags: list[str] = [fl for v in views for fl in v.blobs.flags]
+        labelled = self.fuse_labels.process([v.blobs for v in views])
+        assoc = self.associate.process(views, labelled.xyz[0], pred)
+        flags.extend(assoc.flags)
+        b3 = self.fuse_blobs.process(assoc.blobs)
+        cuffs = self.fuse_cuffs.process(
+            [
+                Blobs2D(frame, t_us, v.blobs.camera, assoc.cuffs_uv[i], assoc.cuffs_count[i], reliability(assoc.cuffs_count[i], 2))
+                for i, v in enumerate(views)
+            ]
+        )
+        hints = np.where(cuffs.held[:, None], np.nan, cuffs.xyz) if use_cuffs else None
+        pose = self.pose.process(b3, hints)
+        flags.extend(pose.flags)
+        self.prev2, self.prev = self.prev, b3
+        return FrameResult(views, assoc.blobs, b3, cuffs, pose, tuple(flags))
+
+
+def load_pipeline_inputs(root: Path, summary: "RunSummary", internal_width: int = 320):
+    """Read a session's calibration, info, colour LUT and background models."""
     from blobmocap.background import load_backgrounds  # noqa: PLC0415
-    from blobmocap.body.bvh_write import BvhWriter  # noqa: PLC0415
-    from blobmocap.body.model import BodyDims  # noqa: PLC0415
     from blobmocap.calib.rig import load_rig  # noqa: PLC0415
-    from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
-    from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
     from blobmocap.io.session import read_session_info, session_paths  # noqa: PLC0415
-    from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
-    from blobmocap.stages.fuse3d import Fuse3D  # noqa: PLC0415
-    from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
-    from blobmocap.stages.sides import ResolveSides  # noqa: PLC0415
-    from blobmocap.stages.track2d import CUFFS, Track2D, Track2DConfig  # noqa: PLC0415
     from blobmocap.types import ImageSize  # noqa: PLC0415
 
-    t_start = time.perf_counter()
     paths = session_paths(root)
     if not paths.calibration.exists():
         raise InputError(paths.calibration, "calibration file not found")
     rig = load_rig(paths.calibration)
     info = read_session_info(paths.root)
-    summary = RunSummary(cameras=list(rig.names))
     sources, n_frames = _open_videos(paths, rig)
-    if cfg.max_frames is not None:
-        n_frames = min(n_frames, cfg.max_frames)
     lut = _colour_lut(paths, summary)
-    tcfg = Track2DConfig(internal_width=cfg.internal_width)
-    sizes = {c.name: ImageSize(round(c.size.height * cfg.internal_width / c.size.width), cfg.internal_width) for c in rig}
     if not paths.background.is_dir():
         raise InputError(paths.background, "background folder not found (one empty-room image per camera)")
-    first_size = next(iter(sizes.values()))
-    backgrounds = load_backgrounds(paths.background, list(rig.names), size=first_size)
+    c0 = rig[0]
+    size = ImageSize(round(c0.size.height * internal_width / c0.size.width), internal_width)
+    backgrounds = load_backgrounds(paths.background, list(rig.names), size=size)
+    return paths, rig, info, sources, n_frames, lut, backgrounds
 
-    trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
-    sides = ResolveSides().open(list(rig))
-    fuse_blobs = Fuse3D().open(list(rig))
-    fuse_cuffs = Fuse3D().open(list(rig))
+
+def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
+    """Run the method on every frame of session ``root``; write ``root/output/``."""
+    from tqdm import tqdm  # noqa: PLC0415
+
+    from blobmocap.body.bvh_write import BvhWriter  # noqa: PLC0415
+    from blobmocap.body.model import BodyDims  # noqa: PLC0415
+    from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+    from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
+    from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.track2d import CUFFS  # noqa: PLC0415
+
+    t_start = time.perf_counter()
+    summary = RunSummary()
+    paths, rig, info, sources, n_frames, lut, backgrounds = load_pipeline_inputs(root, summary, cfg.internal_width)
+    summary.cameras = list(rig.names)
+    if cfg.max_frames is not None:
+        n_frames = min(n_frames, cfg.max_frames)
     if info.height_m is not None:
-        dims = BodyDims.from_height(info.height_m)
+        height = info.height_m
     else:
-        dims = BodyDims.from_height(1.70)
+        height = 1.70
         summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming 1.70 m")
-    pose_stage = PoseStage().open(dims, PoseConfig())
+    dims = BodyDims.from_height(height)
+    pipe = FramePipeline().open(rig, lut, backgrounds, dims, height, cfg.internal_width)
 
     out = paths.output
     out.mkdir(parents=True, exist_ok=True)
@@ -159,12 +234,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS)])
     bvh = BvhWriter(out / "motion.bvh", dims, fps)
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
-    overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
-    if overlays:
+    if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
+    overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     all_joints = []
-    prev: Blobs3D | None = None
-    prev2: Blobs3D | None = None
     iters = [iter_frames(p) for p in sources]
     try:
         for f in tqdm(range(n_frames), desc="process", unit="frame", disable=not cfg.progress, file=sys.stderr):
@@ -177,44 +250,29 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     if summary.counts[f"no_frame:{c.name}"] == 1:
                         summary.warn(f"{c.name}: frame {f} missing or corrupt; the view is skipped where it has no frame")
                 images.append(img)
-            priors = _priors(rig, prev, prev2)
-            views = [tr.process(f, t_us, img, pr) for tr, img, pr in zip(trackers, images, priors)]
-            for v in views:
-                for fl in v.blobs.flags:
-                    summary.count(fl.split(":")[0])
-            views, side_flags = sides.process(views, prev, prev2)
-            for fl in side_flags:
-                summary.count(fl.rsplit(":", 1)[0] if fl.startswith("swap") else fl)
-            b3 = fuse_blobs.process([v.blobs for v in views])
-            cuffs = fuse_cuffs.process(
-                [Blobs2D(f, t_us, v.blobs.camera, v.cuffs_uv, v.cuffs_count, _cuff_rel(v.cuffs_count)) for v in views]
-            )
-            hints = np.where(cuffs.held[:, None], np.nan, cuffs.xyz) if cfg.use_cuffs else None
-            pose = pose_stage.process(b3, hints)
-            for fl in pose.flags:
-                summary.count(fl)
+            res = pipe.process(f, t_us, images, cfg.use_cuffs)
+            for fl in res.flags:
+                summary.count(fl.split(":")[0])
+            b3, pose = res.blobs3d, res.pose
             if np.all(b3.views == 0):
                 summary.count("frames_without_3d")
             t = f / fps
-            for v in views:
-                bl = v.blobs
+            for bl in res.blobs2d:
                 w2d.write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
-            xyz = np.where(np.isfinite(b3.xyz), b3.xyz, np.nan)
-            w3d.write([f, t, *xyz.ravel(), *b3.views.tolist()])
-            wc.write([f, t, *cuffs.xyz.ravel()])
+            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist()])
+            wc.write([f, t, *res.cuffs3d.xyz.ravel()])
             wj.write([f, t, *pose.joints.ravel()])
             wp.write([f, t, *pose.dofs])
             bvh.write_frame(pose.dofs)
             trc.write(pose.joints)
             all_joints.append(pose.joints)
             if overlays:
-                for c, img, v, ow in zip(rig, images, views, overlays):
+                for c, img, v, bl, ow in zip(rig, images, res.views, res.blobs2d, overlays):
                     if img is not None:
-                        pic = draw_overlay(img, v, c.project(pose.joints))
+                        pic = draw_overlay(img, v.rect, bl, c.project(pose.joints))
                         ow.write(pic)
                         if f == n_frames // 2:
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
-            prev2, prev = prev, b3
             summary.frames = f + 1
     finally:
         for w in (w2d, w3d, wj, wp, wc):
@@ -223,30 +281,12 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         trc.close()
         for ow in overlays:
             ow.close()
+        pipe.close()
         if all_joints:
             write_c3d(out / "motion.c3d", JOINTS, np.array(all_joints), fps)
         summary.seconds = time.perf_counter() - t_start
         (out / "summary.json").write_text(json.dumps(summary.__dict__, indent=2))
     return summary
-
-
-def _cuff_rel(count: np.ndarray) -> np.ndarray:
-    from blobmocap.geometry.rays import reliability  # noqa: PLC0415
-
-    return reliability(count, 2)
-
-
-def _priors(rig, prev: Blobs3D | None, prev2: Blobs3D | None) -> list[np.ndarray | None]:
-    """Predicted blob positions in every view: the last fused 3-D blobs (+ velocity),
-    projected. Only blobs fused (not held) last frame predict anything."""
-    if prev is None:
-        return [None] * len(rig)
-    xyz = prev.xyz.copy()
-    if prev2 is not None:
-        vel = prev.xyz - prev2.xyz
-        xyz = np.where(np.isfinite(vel) & (prev2.views[:, None] > 0), xyz + vel, xyz)
-    xyz[prev.views == 0] = np.nan
-    return [c.project(xyz) for c in rig]
 
 
 _COLOURS = {
@@ -259,14 +299,14 @@ _COLOURS = {
 }
 
 
-def draw_overlay(image: np.ndarray, view, joints_uv: np.ndarray | None = None) -> np.ndarray:
+def draw_overlay(image: np.ndarray, rect, blobs: Blobs2D, joints_uv: np.ndarray | None = None) -> np.ndarray:
     """A picture like the seed's Fig. 2: crosses on the blobs labelled T, H, LH, RH, LF, RF,
     the foreground rectangle, and the fitted skeleton (thin lines) when given."""
     from blobmocap.body.model import PARTS  # noqa: PLC0415
 
     pic = image.copy()
-    if view.rect is not None:
-        x0, y0, x1, y1 = view.rect
+    if rect is not None:
+        x0, y0, x1, y1 = rect
         cv2.rectangle(pic, (x0, y0), (x1, y1), (200, 200, 200), 1)
     if joints_uv is not None:
         for _, _, a, b in PARTS:
@@ -274,7 +314,7 @@ def draw_overlay(image: np.ndarray, view, joints_uv: np.ndarray | None = None) -
             if np.all(np.isfinite(pa)) and np.all(np.isfinite(pb)):
                 cv2.line(pic, tuple(int(x) for x in pa), tuple(int(x) for x in pb), (0, 200, 255), 1, cv2.LINE_AA)
     for i, name in enumerate(BLOBS):
-        u, v = view.blobs.uv[i]
+        u, v = blobs.uv[i]
         if np.isfinite(u):
             col = _COLOURS[name]
             cv2.drawMarker(pic, (int(round(u)), int(round(v))), col, cv2.MARKER_CROSS, 14, 2)

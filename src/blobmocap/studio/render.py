@@ -41,7 +41,7 @@ class Rendered:
     blob: np.ndarray
 
 
-def _ray_capsules(o, d, a, b, r):
+def ray_capsule(o, d, a, b, r):
     """Distance along unit rays d (N, 3) from o (3,) to a capsule a-b of radius r.
 
     Returns t (N,) (inf on a miss) and the capsule-axis parameter h in [0, 1] (N,).
@@ -156,7 +156,7 @@ class StudioRenderer:
                 continue
             u0, v0, u1, v1 = box
             d = self.room.dirs[v0 : v1 + 1, u0 : u1 + 1].reshape(-1, 3).astype(np.float64)
-            t, hh = _ray_capsules(o, d, a, b, r)
+            t, hh = ray_capsule(o, d, a, b, r)
             dsub = depth[v0 : v1 + 1, u0 : u1 + 1].reshape(-1)
             win = t < dsub
             if not np.any(win):

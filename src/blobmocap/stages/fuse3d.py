@@ -1,0 +1,368 @@
+"""The 3-D blob reconstruction stage, 3DPM (METHOD.md §4).
+
+Per frame and per blob: (a) every view with reliability R > 0 (eq. 3) and a finite
+centroid is a candidate, the highest R gives the most reliable ray; (b) candidates whose ray
+passes within a threshold of the most reliable ray are selected (the epipolar test); the
+selected rays are integrated into one 3-D point (eq. 4, or the symmetric least-squares
+point); fewer than two rays hold the previous position.
+
+Our choices beyond the seed, each marked **[our choice]** where it is made:
+
+* View selection (``Fuse3DConfig.selection``). Two rays "agree" when they pass within the
+  threshold of each other. ``"seed"`` is §4.1 (a)(b) literally. ``"fallback"``: if the most
+  reliable ray has no partner but other rays agree (the most reliable view is a mislabel,
+  e.g. hands swapped), the reference becomes the ray with the most partners (ties by R).
+  ``"consensus"`` (default): the largest set of views whose rays agree *pairwise* (ties by
+  the sum of R over the set); the reference is its most reliable ray.
+  When the views agree it selects what the seed selects. Why it is the default: agreement
+  with one reference ray is not transitive. Two cameras at equal height see both hands in
+  one epipolar plane whenever the line between the hands is parallel to their baseline
+  (arms out, facing a camera pair), so a left/right swap in one view still finds one
+  false partner; the seed and "fallback" rules then fuse the wrong point from 2 rays while
+  the other views agree among themselves on the right one.
+* The epipolar test also needs both closest points in front of their cameras, so two rays
+  that "meet" behind a camera do not count.
+* An optional pixel test drops views whose reprojection of the fused point lies further
+  than ``max_reproj_px`` from the observed centroid, then re-integrates once.
+* A jump gate flags (keeps, but records) a fused position faster than ``max_speed_mps``
+  from the blob's last fused position.
+
+Per-frame diagnostics are attributes of the stage (``last_used``, ``last_reference``,
+``last_fallback``, ``last_jump``) because :class:`~blobmocap.types.Blobs3D` carries only
+``xyz``, ``views`` and ``held``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from blobmocap.conventions import US_PER_S
+from blobmocap.geometry.camera import Camera
+from blobmocap.geometry.rays import least_squares_point, pairwise_ray_closest, reliability
+from blobmocap.types import Blobs2D, Blobs3D
+
+Method = Literal["eq4", "lsq"]
+Selection = Literal["consensus", "fallback", "seed"]
+_METHODS: tuple[str, ...] = ("eq4", "lsq")
+_SELECTIONS: tuple[str, ...] = ("consensus", "fallback", "seed")
+#: The undistortion criterion of ``Camera.undistort`` (repeated here because process()
+#: calls cv2 directly: that wrapper's checks cost more than the 6-point undistortion).
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+#: "consensus" enumerates the 2^C view subsets; beyond this many cameras use "fallback".
+MAX_CONSENSUS_CAMERAS = 10
+
+
+@dataclass(frozen=True)
+class Fuse3DConfig:
+    """Settings of the 3DPM (METHOD.md §4); read once at the edge.
+
+    n_min : pixels or None. None (default) ranks views by the ``reliability`` the 2DPM
+        delivered in :class:`Blobs2D` (so N_min lives in one place, the tracker's config);
+        a number recomputes R from ``count`` with eq. 3 and this N_min.
+    epipolar_m : m or None, the epipolar test of §4.1 (b): two rays agree when their closest
+        distance is at most this (and they meet in front of both cameras). None disables
+        the distance test.
+    max_reproj_px : px or None, the optional pixel test **[our choice]**: after integration,
+        a selected view whose reprojection of the fused point is further than this from the
+        observed centroid (both undistorted, px of that camera's K) is dropped and the point
+        re-integrated once. None (default) disables it.
+    method : "eq4" (default, the seed's point on the most reliable ray) or "lsq" (the
+        symmetric least-squares point of all selected rays).
+    min_views : int >= 2, the least number of rays for a fused point; fewer hold.
+    max_speed_mps : m/s or None, the jump gate **[our choice]**: a fused position further
+        than ``max_speed_mps * dt`` from the blob's last fused one (dt from ``t_us``) is
+        flagged in ``Fuse3D.last_jump`` and counted, but kept. None disables it.
+    selection : "consensus" (default), "fallback" or "seed": how views are selected, see the
+        module docstring **[our choice]**; "seed" follows §4.1 literally.
+    """
+
+    n_min: float | None = None
+    epipolar_m: float | None = 0.05
+    max_reproj_px: float | None = None
+    method: Method = "eq4"
+    min_views: int = 2
+    max_speed_mps: float | None = 8.0
+    selection: Selection = "consensus"
+
+    def __post_init__(self) -> None:
+        for name in ("n_min", "epipolar_m", "max_reproj_px", "max_speed_mps"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"Fuse3DConfig.{name}: expected None or a finite number > 0, got {value!r}")
+        if self.method not in _METHODS:
+            raise ValueError(f"Fuse3DConfig.method: expected one of {_METHODS}, got {self.method!r}")
+        if self.selection not in _SELECTIONS:
+            raise ValueError(f"Fuse3DConfig.selection: expected one of {_SELECTIONS}, got {self.selection!r}")
+        if isinstance(self.min_views, bool) or not isinstance(self.min_views, int | np.integer) or self.min_views < 2:
+            raise ValueError(f"Fuse3DConfig.min_views: expected an int >= 2, got {self.min_views!r}")
+
+
+class Fuse3D:
+    """The 3DPM stage: per-camera 2-D blobs of one frame → fused 3-D blobs.
+
+    Use ``stage = Fuse3D().open(cameras, config)``, then ``stage.process(blobs)`` per frame
+    in time order, then ``stage.close()``. Single-threaded; holds the previous positions.
+
+    Diagnostics of the last processed frame (C cameras, B blobs):
+
+    last_used : (B, C) bool, the views whose rays made each fused point (all False when held).
+    last_reference : (B,) int64, camera index of the reference ray (-1 when held).
+    last_fallback : (B,) bool, the reference was not the most reliable candidate (the
+        "fallback" or "consensus" selection rejected it).
+    last_jump : (B,) bool, the fused position failed the jump gate (kept nevertheless).
+    jumps : int, jump-gate flags since ``open``.
+    """
+
+    def __init__(self) -> None:
+        self._cameras: tuple[Camera, ...] = ()
+        self.config = Fuse3DConfig()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self._n_blobs: int | None = None
+        # (B, 3) m, the last output, which is also each blob's last fused position (a held
+        # blob repeats it), and (B,) int64 µs, the time of that fix.
+        self._xyz: np.ndarray | None = None
+        self._fix_t_us: np.ndarray | None = None
+        self.last_used = np.zeros((0, len(self._cameras)), dtype=bool)
+        self.last_reference = np.zeros(0, dtype=np.int64)
+        self.last_fallback = np.zeros(0, dtype=bool)
+        self.last_jump = np.zeros(0, dtype=bool)
+        self.jumps = 0
+
+    # -- stage contract ---------------------------------------------------------
+    def open(self, cameras: Iterable[Camera], config: Fuse3DConfig | None = None) -> "Fuse3D":
+        """Take the calibrated cameras (a :class:`~blobmocap.calib.rig.Rig` or a sequence of
+        :class:`Camera`, index c = axis 0 of camera-first arrays) and the config. Returns
+        ``self``."""
+        cams = tuple(cameras)
+        if not cams:
+            raise ValueError("Fuse3D.open: expected at least one camera, got none")
+        for i, cam in enumerate(cams):
+            if not isinstance(cam, Camera):
+                raise ValueError(f"Fuse3D.open: camera {i} expected a Camera, got {type(cam).__name__}")
+        config = Fuse3DConfig() if config is None else config
+        if not isinstance(config, Fuse3DConfig):
+            raise ValueError(f"Fuse3D.open: config expected a Fuse3DConfig, got {type(config).__name__}")
+        C = len(cams)
+        if config.selection == "consensus" and C > MAX_CONSENSUS_CAMERAS:
+            raise ValueError(
+                f"Fuse3D.open: selection 'consensus' handles at most {MAX_CONSENSUS_CAMERAS} cameras, "
+                f"got {C}; use selection='fallback'"
+            )
+        self._cameras = cams
+        self._names = tuple(cam.name for cam in cams)
+        self.config = config
+        # Per-camera constants, stacked camera-first, so that process() does no per-camera
+        # work beyond the undistortion.
+        self._centers = np.stack([cam.center for cam in cams])  # (C, 3) m, world
+        self._R = np.stack([cam.R for cam in cams])  # (C, 3, 3) cam_from_world
+        self._R_T = self._R.transpose(0, 2, 1).copy()
+        self._t = np.stack([cam.t for cam in cams])[:, None, :]  # (C, 1, 3) m
+        self._f_T = np.stack([cam.K[:2, :2].T for cam in cams])  # (C, 2, 2) px, transposed
+        self._principal = np.stack([cam.K[:2, 2] for cam in cams])[:, None, :]  # (C, 1, 2) px
+        self._intrinsics = tuple((cam.K, cam.dist) for cam in cams)
+        # Every subset of >= 2 views as (S, C) membership rows (for "consensus").
+        members = (np.arange(1 << C)[:, None] >> np.arange(C)) & 1 == 1
+        self._subsets = members[members.sum(axis=1) >= 2]
+        # (C*C, S): 1 where the ordered pair (a, b), a != b, lies in subset s
+        pairs = self._subsets[:, :, None] & self._subsets[:, None, :] & ~np.eye(C, dtype=bool)
+        self._subset_pairs = pairs.reshape(len(pairs), C * C).T.astype(np.float64)
+        self._subset_npairs = pairs.sum(axis=(1, 2))
+        self._subset_size = self._subsets.sum(axis=1)
+        self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
+        self._reset_state()
+        return self
+
+    def close(self) -> None:
+        """Forget the held positions (a later ``open`` starts afresh)."""
+        self._reset_state()
+
+    def process(self, blobs: Sequence[Blobs2D | None]) -> Blobs3D:
+        """Fuse one frame.
+
+        blobs : C entries in camera order, each the :class:`Blobs2D` of that camera for the
+            same frame, or None for a view with no result (it contributes no rays, as does a
+            view whose centroids are NaN or whose reliabilities are 0). At least one entry
+            must be present, to give the frame number and time.
+        Returns :class:`Blobs3D`: ``xyz (B, 3)`` m world, ``views (B,)`` rays used (0 =
+        held), ``held (B,)`` True where no point was fused this frame and the previous
+        position (NaN if never seen) is repeated, so ``held == (views == 0)``. ``frame``
+        and ``t_us`` are those of the first present view.
+        """
+        uv, R, frame, t_us = self._gather(blobs)  # (C, B, 2) px, (C, B)
+        cfg = self.config
+        # (Array methods and few temporaries throughout: on 24 rays numpy's per-call
+        # overhead is the whole cost.)
+
+        # Candidates (§4.1 a): R > 0 and a finite centroid. NaN R compares False.
+        valid = (R > 0) & np.isfinite(uv).all(axis=-1)  # (C, B)
+        R_bc = np.where(valid, R, -1.0).T  # (B, C), -1 = not a candidate
+        # Rays (§4 "Rays"): undistort (non-candidates at the principal point, NaN after),
+        # then d = R^T [x, y, 1] in world.
+        uv = np.where(valid[..., None], uv, self._principal)
+        xy1 = np.ones(uv.shape[:2] + (3,))
+        for c, (K, dist_coeffs) in enumerate(self._intrinsics):
+            xy1[c, :, :2] = cv2.undistortPoints(uv[c], K, dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+        xy1[~valid] = np.nan
+        d_world = (xy1 @ self._R).swapaxes(0, 1)  # (B, C, 3); xy1 @ R is R^T d row-wise
+
+        # Epipolar test (§4.1 b) between every pair of views: (B, C, C). NaN rays fail it.
+        dist, t, sin2 = pairwise_ray_closest(self._centers, d_world)
+        agree = (t > 0) & (t.swapaxes(1, 2) > 0)  # [our choice]: they meet in front of both
+        if cfg.epipolar_m is not None:
+            agree &= dist <= cfg.epipolar_m
+
+        best = R_bc.argmax(axis=1)  # the most reliable ray (meaningless without candidates)
+        ref, selected = self._select(agree, R_bc, best)
+        xyz = self._integrate(ref, d_world, selected, t, sin2)
+        if cfg.max_reproj_px is not None:
+            bad = selected & ~self._reprojects(xyz, xy1, cfg.max_reproj_px)
+            if bad.any():
+                selected &= ~bad
+                # The reference may have gone (possible with "lsq"): the most reliable left.
+                ref = np.where(selected, R_bc, -1.0).argmax(axis=1)
+                xyz = self._integrate(ref, d_world, selected, t, sin2)
+
+        views = selected.sum(axis=1)
+        fused = (views >= cfg.min_views) & np.isfinite(xyz).all(axis=1)
+        fused_col = fused[:, None]
+        self._gate_jumps(xyz, fused, t_us)
+        out = np.where(fused_col, xyz, self._xyz)
+        self._xyz = out
+        self._fix_t_us[fused] = t_us
+        self.last_used = selected & fused_col
+        self.last_reference = np.where(fused, ref, -1)
+        self.last_fallback = fused & (ref != best)
+        return Blobs3D(frame=frame, t_us=t_us, xyz=out.copy(), views=views * fused, held=~fused)
+
+    # -- helpers ----------------------------------------------------------------
+    def _gather(self, blobs: Sequence[Blobs2D | None]) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """Stack the views camera-first: uv (C, B, 2) px, R (C, B); frame and t_us."""
+        C = len(self._cameras)
+        if C == 0:
+            raise ValueError("Fuse3D.process: the stage is not open")
+        if isinstance(blobs, Blobs2D) or not isinstance(blobs, Sequence) or len(blobs) != C:
+            got = f"{len(blobs)} entries" if isinstance(blobs, Sequence) else type(blobs).__name__
+            raise ValueError(f"Fuse3D.process: expected a sequence of {C} Blobs2D or None (one per camera), got {got}")
+        first = next((b for b in blobs if b is not None), None)
+        if first is None:
+            raise ValueError("Fuse3D.process: every view is None; at least one Blobs2D is needed for the frame time")
+        frame = first.frame
+        B = self._n_blobs if self._n_blobs is not None else np.shape(first.uv)[0]
+        from_count = self.config.n_min is not None
+        field = "count" if from_count else "reliability"
+        for c, b in enumerate(blobs):
+            if b is None:
+                continue
+            if not isinstance(b, Blobs2D):
+                raise ValueError(f"Fuse3D.process: view {c} expected Blobs2D or None, got {type(b).__name__}")
+            if b.camera != self._names[c]:
+                raise ValueError(f"Fuse3D.process: view {c} expected camera {self._names[c]!r}, got {b.camera!r}")
+            if b.frame != frame:
+                raise ValueError(f"Fuse3D.process: views disagree on the frame: {frame} and {b.frame} ({b.camera})")
+            r = getattr(b, field)
+            if np.shape(b.uv) != (B, 2) or np.shape(r) != (B,):
+                raise ValueError(
+                    f"Fuse3D.process: {b.camera} expected uv ({B}, 2) and {field} ({B},), "
+                    f"got {np.shape(b.uv)} and {np.shape(r)}"
+                )
+        absent_uv = np.full((B, 2), np.nan)
+        absent_r = np.zeros(B)
+        uv = np.array([absent_uv if b is None else b.uv for b in blobs], dtype=np.float64)
+        R = np.array([absent_r if b is None else getattr(b, field) for b in blobs], dtype=np.float64)
+        if from_count:
+            R = reliability(R, self.config.n_min)
+        if self._n_blobs is None:
+            self._n_blobs = B
+            self._xyz = np.full((B, 3), np.nan)
+            self._fix_t_us = np.zeros(B, dtype=np.int64)
+        return uv, R, int(frame), int(first.t_us)
+
+    def _select(self, agree: np.ndarray, R_bc: np.ndarray, best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """View selection of §4.1 (b) per blob.
+
+        agree : (B, C, C) bool, the pairs of candidate rays that pass the epipolar test
+            (symmetric, diagonal False). R_bc : (B, C) R, -1 for non-candidates.
+        best : (B,) the most reliable candidate.
+        Returns ``ref (B,)`` camera index of the reference ray and ``selected (B, C)`` bool
+        (all False where nothing agrees).
+        """
+        B, C = R_bc.shape
+        rows = np.arange(B)
+        mode = self.config.selection
+        if mode == "consensus":
+            # A subset is consistent when all its ordered pairs agree; its score is its size,
+            # then its summed R (size + ΣR/C orders so because ΣR/C < 1). Members of a
+            # consistent subset are candidates, so their R > 0.
+            ok = agree.reshape(B, C * C) @ self._subset_pairs == self._subset_npairs  # (B, S)
+            score = np.where(ok, self._subset_size + R_bc @ self._subset_mean, -1.0)
+            pick = score.argmax(axis=1)
+            selected = self._subsets[pick] & (score[rows, pick] > 0)[:, None]
+            ref = np.where(selected, R_bc, -1.0).argmax(axis=1)
+            return ref, selected
+        ref = best
+        has_partner = agree[rows, best].any(axis=1)
+        if mode == "fallback":
+            # n + R orders by partners first, then R, because 0 <= R < 1
+            n_partners = agree.sum(axis=2)
+            score = np.where(n_partners > 0, n_partners + R_bc, -1.0)
+            alt = score.argmax(axis=1)
+            use_alt = ~has_partner & (score[rows, alt] > 0)
+            ref = np.where(use_alt, alt, best)
+            has_partner |= use_alt
+        selected = agree[rows, ref] & has_partner[:, None]
+        selected[rows, ref] |= has_partner
+        return ref, selected
+
+    def _integrate(
+        self, ref: np.ndarray, d_world: np.ndarray, selected: np.ndarray, t: np.ndarray, sin2: np.ndarray
+    ) -> np.ndarray:
+        """(B, 3) m: the selected rays of each blob integrated (NaN where they fix no point).
+
+        ref (B,), d_world (B, C, 3), selected (B, C) bool; t, sin2 (B, C, C) from
+        :func:`pairwise_ray_closest`.
+
+        "eq4" reuses the pairwise results: for unit d1, d1ᵀ M_j d1 = sin²θ_1j and
+        d1ᵀ M_j (O1 - O_j) = -sin²θ_1j t_1j, with t_1j the parameter of ray 1's point
+        closest to ray j, so eq. 4 is the sin²-weighted mean of the t_1j:
+        t1 = Σ_j sin²θ_1j t_1j / Σ_j sin²θ_1j (tests check it against
+        :func:`closest_point_on_ray`).
+        """
+        rows = np.arange(selected.shape[0])
+        if self.config.method == "lsq":
+            return least_squares_point(self._centers, d_world, selected)
+        others = selected.copy()
+        others[rows, ref] = False  # t_11 is NaN; its term is 0 anyway
+        s_ref = np.where(others, sin2[rows, ref], 0.0)  # (B, C); NaN for absent views
+        t_ref = np.where(others, t[rows, ref], 0.0)  # selected pairs have finite t
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t1 = (s_ref * t_ref).sum(axis=1) / s_ref.sum(axis=1)  # 0 / 0 = NaN: no point
+        return self._centers[ref] + t1[:, None] * d_world[rows, ref]
+
+    def _reprojects(self, xyz: np.ndarray, xy1: np.ndarray, max_px: float) -> np.ndarray:
+        """(B, C) bool: the point ``xyz (B, 3)`` lies in front of camera c and projects within
+        ``max_px`` of the observed normalised coordinates ``xy1 (C, B, 3)`` (error in px of
+        that camera's K, in the undistorted image)."""
+        x_cam = xyz @ self._R_T + self._t  # (C, B, 3)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            err = x_cam[..., :2] / x_cam[..., 2:] - xy1[..., :2]
+        err_px = np.sqrt(((err @ self._f_T) ** 2).sum(axis=-1))
+        return ((x_cam[..., 2] > 0) & (err_px <= max_px)).T  # NaN compares False
+
+    def _gate_jumps(self, xyz: np.ndarray, fused: np.ndarray, t_us: int) -> None:
+        """Set ``last_jump``: fused blobs that moved faster than ``max_speed_mps`` since
+        their last fix. A non-increasing time skips the gate (no speed to speak of)."""
+        if self.config.max_speed_mps is None:
+            jump = np.zeros(fused.shape, dtype=bool)
+        else:
+            reach = (t_us - self._fix_t_us) * (self.config.max_speed_mps / US_PER_S)  # (B,) m
+            step2 = ((xyz - self._xyz) ** 2).sum(axis=1)  # NaN where never fixed or not fused
+            jump = fused & (step2 > reach * reach) & (reach > 0)  # NaN compares False
+        self.last_jump = jump
+        self.jumps += int(jump.sum())
