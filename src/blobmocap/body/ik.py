@@ -51,6 +51,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Final
@@ -100,6 +101,8 @@ _SIGN: Final[np.ndarray] = np.array([SWIVEL_SIGN[n] for n in LIMB_NAMES])  # (4,
 #: +1 for left limbs, -1 for right ones: the mirror that maps a right limb onto a left one.
 _SIDE: Final[np.ndarray] = np.array([1.0 if n.startswith("left") else -1.0 for n in LIMB_NAMES])
 _IS_ARM: Final[np.ndarray] = np.array([n.endswith("arm") for n in LIMB_NAMES])
+#: (4, 3) the mirror y → -y for right limbs (identity for left ones).
+_MIRROR: Final[np.ndarray] = np.stack([np.ones(4), _SIDE, np.ones(4)], axis=-1)
 # Same threshold as model.py's swivel chart (must match, so the fallback switches alike).
 _REF_EPS: Final[float] = 1e-6
 # Offsets of the middle joint from the r -> w line shorter than this (relative to L1) are
@@ -173,15 +176,18 @@ def swivel_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e0, _SIGN[:, None] * _cross(d, e0)
 
 
-def swivel_angle(d: np.ndarray, offset: np.ndarray) -> np.ndarray:
+def swivel_angle(
+    d: np.ndarray, offset: np.ndarray, basis: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
     """The swivel of a middle-joint offset direction, rad in (-π, π].
 
     d : (..., 4, 3) unit root → end directions, body frame.
     offset : (..., 4, 3) any vector whose part perpendicular to d points from the r → w
         line to the middle joint (e.g. ``m - r``), body frame.
+    basis : optional ``swivel_basis(d)``, when the caller has it already.
     Returns (..., 4) float64; 0 where the offset is (numerically) parallel to d.
     """
-    e0, e90 = swivel_basis(d)
+    e0, e90 = swivel_basis(d) if basis is None else basis
     x, y = _dot(offset, e0), _dot(offset, e90)
     straight = np.hypot(x, y) <= _STRAIGHT_EPS * _norm(offset)
     return np.where(straight, 0.0, np.arctan2(y, x))
@@ -322,27 +328,28 @@ class SwivelModel:
 
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (coefficients only)."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(), fh, indent=1)
-            fh.write("\n")
+        text = json.dumps(self.to_dict(), indent=1)
+        # One line per innermost list (a monomial or a coefficient row), for reading.
+        text = re.sub(r"\[\s+([^\[\]]*?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
+        Path(path).write_text(text + "\n", encoding="utf-8")
 
     # -- evaluation -------------------------------------------------------------------
     def pole(self, d: np.ndarray) -> np.ndarray:
         """The pole vectors p(d) (kind "pole"), (..., 4, 3) body frame, for d (..., 4, 3)."""
-        mirror = np.stack([np.ones(4), _SIDE, np.ones(4)], axis=-1)  # (4, 3)
-        phi = _features(d * mirror, self.exponents)  # (..., 4, K)
-        return np.einsum("...lk,lkc->...lc", phi, self._coef4) * mirror
+        phi = _features(d * _MIRROR, self.exponents)  # (..., 4, K)
+        return (phi[..., None, :] @ self._coef4)[..., 0, :] * _MIRROR
 
-    def angle(self, d: np.ndarray) -> np.ndarray:
+    def angle(self, d: np.ndarray, basis: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """The model's swivel for unit limb directions ``d (..., 4, 3)`` (body frame).
 
+        basis : optional ``swivel_basis(d)``, when the caller has it already.
         Returns (..., 4) float64, rad.
         """
         d = np.asarray(d, dtype=np.float64)
         if self.kind == "constant":
             return self.constant + np.zeros(d.shape[:-1])
         p = self.pole(d)
-        e0, e90 = swivel_basis(d)
+        e0, e90 = swivel_basis(d) if basis is None else basis
         x, y = _dot(p, e0), _dot(p, e90)
         # A pole (nearly) along the limb says nothing: fall back on the constant there.
         weak = np.hypot(x, y) < 1e-6
@@ -503,6 +510,7 @@ class LimbSolution:
     residual : (..., 4) rad, |model swivel - solved swivel| at the end (0 when converged).
     phi_offset : (..., 4) rad, the solution's angle on the circle about the root → goal
         line minus the model's swivel there (a warm start for the next frame).
+    slope : (..., 4), the last secant slope of the search (a warm start too).
     """
 
     lat: np.ndarray
@@ -516,9 +524,12 @@ class LimbSolution:
     clamped: np.ndarray
     residual: np.ndarray
     phi_offset: np.ndarray
+    slope: np.ndarray
 
 
-SwivelTarget = Callable[[np.ndarray], np.ndarray]
+#: ``swivel(d, basis)``: unit directions (..., 4, 3) and their ``swivel_basis`` (or None)
+#: → swivel (..., 4) rad, e.g. :meth:`SwivelModel.angle`.
+SwivelTarget = Callable[[np.ndarray, "tuple[np.ndarray, np.ndarray] | None"], np.ndarray]
 
 
 def solve_limbs(
@@ -532,6 +543,7 @@ def solve_limbs(
     *,
     flex_prior: np.ndarray | float = 0.0,
     phi_offset: np.ndarray | float = 0.0,
+    slope: np.ndarray | float = -1.0,
     max_iter: int = 8,
     tol: float = 1e-10,
 ) -> LimbSolution:
@@ -544,14 +556,18 @@ def solve_limbs(
         itself, ``along = l2 + hand/2, across = 0`` the hand blob, and ``along = l2,
         across = foot/2`` the foot blob.
     l1, l2, along, across : (..., 4) or (4,) m.
-    swivel : callable, unit directions ``d (..., 4, 3)`` (root → end) → swivel (..., 4)
-        rad; usually :meth:`SwivelModel.angle`.
+    swivel : callable ``swivel(d, basis)``, unit directions ``d (..., 4, 3)`` (root →
+        end) and their :func:`swivel_basis` → swivel (..., 4) rad; usually
+        :meth:`SwivelModel.angle`.
     flex_prior : (..., 4) rad (or a scalar): where two solutions exist (below), the one
         whose flexion is nearer this wins. Pass the previous frame's flexion for
         continuity; 0 (default) prefers the straighter limb.
     phi_offset : (..., 4) rad (or a scalar), warm start: the search starts at the model's
         swivel about the root → goal line plus this; pass the previous frame's
         :attr:`LimbSolution.phi_offset` (the two lines' swivels differ smoothly).
+    slope : (..., 4) or scalar, the first step's slope of the residual (model swivel -
+        swivel) over the circle's angle; -1 (default) is right to first order, the
+        previous frame's :attr:`LimbSolution.slope` is better.
     max_iter, tol : the secant search on the circle of the middle joint (rad). A goal
         that *is* the end converges in one step.
     Returns :class:`LimbSolution`.
@@ -583,7 +599,7 @@ def solve_limbs(
     sin_a = np.sqrt(1.0 - cos_a * cos_a)
     goal_c = root + lc[..., None] * dp
     e0p, e90p = swivel_basis(dp)
-    target_p = np.asarray(swivel(dp), dtype=np.float64)
+    target_p = np.asarray(swivel(dp, (e0p, e90p)), dtype=np.float64)
     # The flexion follows from the root → goal distance alone:
     # |goal - root|² = l1² + L2'² + 2 l1 L2' cos(κ - γ), so κ = γ ± δ (see the docstring).
     # Choose the branch up front: κ = γ - δ when it is a real flexion and nearer the prior.
@@ -594,45 +610,53 @@ def solve_limbs(
     # +n (κ = γ + δ) or about -n (κ = γ - δ), n = dp × e'.
     branch = np.where(use_minus, -1.0, 1.0)[..., None]
 
+    # Loop invariants (the loop runs a few times per frame, so every numpy call counts):
+    # mid = base + cos φ ring0 + sin φ ring90 is the circle of the middle joint; the hinge
+    # n = dp × e' = σ (cos φ e90' - sin φ e0'), so link 2 is s = cg w - (branch σ sg) n' × w.
+    base = root + (l1 * cos_a)[..., None] * dp
+    ring0, ring90 = (l1 * sin_a)[..., None] * e0p, (l1 * sin_a)[..., None] * e90p
+    inv_l2e = (1.0 / l2e)[..., None]
+    turn = branch * (_SIGN * sg)[..., None]
+    cg3, l2_3 = cg[..., None], l2[..., None]
+    straight_tol = _STRAIGHT_EPS * l1
+
     def evaluate(phi: np.ndarray) -> tuple[np.ndarray, ...]:
-        ep = np.cos(phi)[..., None] * e0p + np.sin(phi)[..., None] * e90p
-        upper = cos_a[..., None] * dp + sin_a[..., None] * ep  # unit root → mid
-        mid = root + l1[..., None] * upper
-        w = (goal_c - mid) / l2e[..., None]  # unit mid → goal
-        s = cg[..., None] * w - branch * sg[..., None] * _cross(_cross(dp, ep), w)
-        end = mid + l2[..., None] * s
-        d = _unit(end - root)
+        c, s_ = np.cos(phi)[..., None], np.sin(phi)[..., None]
+        mid = base + c * ring0 + s_ * ring90
+        w = (goal_c - mid) * inv_l2e  # unit mid → goal
+        s = cg3 * w - turn * _cross(c * e90p - s_ * e0p, w)
+        end = mid + l2_3 * s
+        d = end - root
+        d = d / np.sqrt(_dot(d, d))[..., None]
         e0, e90 = swivel_basis(d)
-        x, y = _dot(upper, e0), _dot(upper, e90)
-        target = swivel(d)
-        sw = np.where(np.hypot(x, y) <= _STRAIGHT_EPS, target, np.arctan2(y, x))
+        off = mid - root
+        x, y = _dot(off, e0), _dot(off, e90)
+        target = swivel(d, (e0, e90))
+        sw = np.where(np.hypot(x, y) <= straight_tol, target, np.arctan2(y, x))
         return (mid, end, s, d, sw, e0, e90), wrap(target - sw)
 
     phi = target_p + phi_offset
     (mid, end, s, d, sw, e0, e90), res = evaluate(phi)
-    phi_old, res_old = phi, res
-    for it in range(max_iter):
+    # Secant on g(phi) = target - swivel, slope ≈ -1, guarded against flat spots and
+    # wrong signs (then the first-order slope -1 is used).
+    slope = np.where(np.asarray(slope) < -0.2, slope, -1.0) + np.zeros_like(res)
+    for _ in range(max_iter):
         if float(np.max(np.abs(res))) <= tol:
             break
-        if it == 0:
-            step = res  # d(swivel)/d(phi) ≈ 1
-        else:
-            # Secant on g(phi) = target - swivel (slope ≈ -1), guarded against flat spots.
-            dphi = phi - phi_old
-            moved = np.abs(dphi) > 1e-15
-            slope = np.where(moved, (res - res_old) / np.where(moved, dphi, 1.0), -1.0)
-            slope = np.where(slope < -0.2, slope, -1.0)
-            step = np.where(np.abs(res) > tol, -res / slope, 0.0)
+        step = np.where(np.abs(res) > tol, -res / slope, 0.0)
         phi_old, res_old = phi, res
         phi = phi + step
         (mid, end, s, d, sw, e0, e90), res = evaluate(phi)
+        moved = np.abs(step) > 1e-12
+        new = (res - res_old) / np.where(moved, step, 1.0)
+        slope = np.where(moved & (new < -0.2), new, slope)
 
     lat, lon = _lat_lon(d)
     upper = mid - root
     flex = np.arctan2(_norm(_cross(upper, s)), _dot(upper, s))
     e = np.cos(sw)[..., None] * e0 + np.sin(sw)[..., None] * e90
     tip_dir = np.where(_IS_ARM[:, None], s, _cross(_cross(d, e), s))
-    return LimbSolution(lat, lon, sw, flex, mid, end, s, tip_dir, clamped, np.abs(res), wrap(phi - target_p))
+    return LimbSolution(lat, lon, sw, flex, mid, end, s, tip_dir, clamped, np.abs(res), wrap(phi - target_p), slope)
 
 
 def fuse_hints(

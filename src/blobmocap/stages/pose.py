@@ -195,6 +195,7 @@ class PoseStage:
         self._limb_ok = np.zeros(4, dtype=bool)  # limbs solved at least once
         self._lower = np.tile([0.0, 0.0, -1.0], (4, 1))  # (4, 3) previous link-2 dirs, body
         self._phi_offset = np.zeros(4)
+        self._slope = np.full(4, -1.0)
         self._R = np.eye(3)  # previous world_from_body
         self._pelvis = np.zeros(3)  # previous pelvis, m world
         self._points = self._neutral_points.copy() if self.dims is not None else np.zeros((3, 4, 3))
@@ -401,6 +402,7 @@ class PoseStage:
                 swivel,
                 flex_prior=np.where(self._limb_ok, dofs[_FLEX], 0.0),
                 phi_offset=np.where(self._limb_ok, self._phi_offset, 0.0),
+                slope=self._slope,
                 max_iter=cfg.max_iter,
                 tol=cfg.tol_rad,
             )
@@ -418,6 +420,7 @@ class PoseStage:
         tip = sol.end + self._l3[:, None] * sol.tip_dir
         self._points = np.where(solve[:, None], np.stack([sol.mid, sol.end, tip]), self._points)
         self._phi_offset = np.where(solve, sol.phi_offset, self._phi_offset)
+        self._slope = np.where(solve, sol.slope, self._slope)
         self._limb_ok |= solve
         for i in np.flatnonzero(solve & sol.clamped):
             flags.append(f"clamped:{ik.LIMB_NAMES[i]}")
@@ -475,9 +478,10 @@ class PoseStage:
         weight = np.where(mask, self.config.hint_swivel_weight, 0.0)
         model = self._swivel.angle
 
-        def target(d: np.ndarray) -> np.ndarray:
-            base = model(d)
-            return base + weight * ik.wrap(ik.swivel_angle(d, np.broadcast_to(offset, d.shape)) - base)
+        def target(d: np.ndarray, basis: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+            base = model(d, basis)
+            measured = ik.swivel_angle(d, np.broadcast_to(offset, d.shape), basis)
+            return base + weight * ik.wrap(measured - base)
 
         return target
 
