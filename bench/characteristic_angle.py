@@ -17,7 +17,7 @@ Then:
 2. with the best *constant* angle (the seed's model), fit on the training clips;
 3. with a smooth function of the goal direction (``ik.SwivelModel`` kind "pole": a
    ridge-regularised polynomial pole vector in the unit direction, mirrored left/right),
-   degree and ridge chosen by leave-one-clip-out on the training clips;
+   degree (<= 3) and ridge chosen by leave-one-clip-out on the training clips;
 4. end to end: the whole IK (``stages.pose.solve_sequence``) on blobs made from the real
    joints, MPJPE of the 12 limb joints, for each swivel model, without and with exact
    wrist/ankle hints.
@@ -58,7 +58,9 @@ BANDAI = DATA / "bandai_namco_motion"
 CMU = DATA / "cmu_mocap" / "bvh"
 TRAIN = [*sorted((BANDAI / "dataset-1").glob("*.bvh")), CMU / "131_01.bvh"]
 TEST = [*sorted((BANDAI / "dataset-2").glob("*.bvh")), CMU / "01_01.bvh", CMU / "131_02.bvh"]
-DEGREES = (0, 1, 2, 3, 4)
+#: Pole-model degrees tried (capped at 3: the stage evaluates the model a dozen times per
+#: frame; degree 4 was no better in leave-one-clip-out).
+DEGREES = (0, 1, 2, 3)
 RIDGES = (1e-3, 1e-2, 1e-1, 1.0)
 KINDS = ("arm", "leg")
 #: Limb slots (conventions.LIMBS order) of each kind.

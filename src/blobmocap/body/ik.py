@@ -25,22 +25,31 @@ Limbs (eq. 5 split)
     A limb (root r = shoulder/hip, middle m = elbow/knee, end w = wrist/ankle, links L1,
     L2) has the DOFs lat/lon (direction d of r → w in the body frame), flex (law of
     cosines) and swivel, the characteristic angle Rx'l1, which :class:`SwivelModel`
-    supplies as a function of d (constant by default, see §6.1 and
-    ``bench/characteristic_angle.py``). Two solvers share one routine,
-    :func:`solve_limbs`:
+    supplies as a function of d (the seed's constant, or the smooth "pole" model fit on
+    real mocap by ``bench/characteristic_angle.py``, §6.1). One routine,
+    :func:`solve_limb`, serves both kinds of goal:
 
-    * goal = the wrist/ankle itself (hints): closed form;
+    * goal = the wrist/ankle itself (hints): closed form (one evaluation);
     * goal = the hand/foot *blob* (no hints): the blob centre is rigid with link 2 (hand
       blob on the forearm's axis, ``hand/2`` beyond the wrist; foot blob ``foot/2`` off
       the ankle at a right angle to the shank, in the limb plane), so r, m and the blob
       form a triangle with known sides L1 and ``L2' = |m - blob|``. The middle joint lies
       on that triangle's circle about the r → blob line; a 1-D secant search on the
       circle's angle finds the point whose swivel about the *r → w* line equals the
-      model's. Exact, unlike the fixed-point "wrist = blob - hand/2 · forearm" passes,
-      which converge linearly (about ×0.3 per pass).
+      model's (2-4 evaluations per frame with the previous frame's warm start). Exact,
+      unlike fixed-point "wrist = blob - hand/2 · forearm" passes, which converge
+      linearly (about ×0.3 per pass). Two caveats, both handled and documented at
+      :func:`solve_limb`: a nearly straight leg has two solutions for one foot blob (the
+      previous frame's flexion chooses), and near the swivel chart's pole (arm ±45°
+      down-back/forward-up) a *constant* swivel can have two.
 
-    Goals out of reach are clamped onto the reachable shell ``[|L1 - L2'|, L1 + L2']``
-    (``L2' = L2`` for a wrist/ankle goal, **[our choice]**, §5.3).
+    Goals out of reach are clamped onto the reachable shell (``[|L1 - L2|, L1 + L2]``
+    for a wrist/ankle goal, **[our choice]**, §5.3; from folded to straight for a blob).
+
+Hints (:func:`fuse_hint`) and the per-frame code work on Python floats: one frame is a
+few 3-vectors, on which numpy's per-call cost dominates (measured ~3x slower here).
+Batch functions (:func:`pose_joints`, :func:`limb_points`, :func:`middle_joint`,
+:func:`swivel_angle`, :meth:`SwivelModel.angle`) are vectorised.
 
 Swivel convention: ``model.py`` (reference directions, mirrored sign). Arrays of the four
 limbs are stacked in ``conventions.LIMBS`` order on the second-last axis: ``(..., 4, 3)``.
@@ -54,7 +63,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Final
+from typing import Callable, Final, NamedTuple
 
 import numpy as np
 
@@ -70,6 +79,7 @@ from blobmocap.conventions import BLOB_INDEX, JOINT_INDEX, JOINTS, LIMBS
 __all__ = [
     "LIMB_NAMES",
     "SWIVEL_MODEL_PATH",
+    "Limb",
     "LimbSolution",
     "SwivelModel",
     "assemble_joints",
@@ -77,7 +87,7 @@ __all__ = [
     "estimate_dims",
     "estimate_height",
     "feet_line_forward",
-    "fuse_hints",
+    "fuse_hint",
     "heading_axis",
     "limb_constants",
     "limb_dofs_index",
@@ -88,9 +98,11 @@ __all__ = [
     "pose_joints",
     "rotvec_from_matrix",
     "root_frame",
+    "solve_limb",
     "solve_limbs",
     "swivel_angle",
     "swivel_basis",
+    "swivel_basis1",
     "wrap",
 ]
 
@@ -153,6 +165,53 @@ def _check_last(name: str, x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return x
 
 
+# ---------------------------------------------------------------- one-frame 3-vectors
+# One frame's root and limbs are a handful of 3-vectors: on them, plain Python floats are
+# several times faster than numpy, whose cost is per call (~1-3 µs), not per element.
+# The per-frame solvers below therefore use these; batch functions use numpy.
+Vec3 = tuple[float, float, float]
+
+
+def _v(x: np.ndarray | Vec3) -> Vec3:
+    a, b, c = (float(t) for t in x)
+    return a, b, c
+
+
+def _vdot(a: Vec3, b: Vec3) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _vcross(a: Vec3, b: Vec3) -> Vec3:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _vperp(a: Vec3, axis: Vec3) -> Vec3:
+    k = _vdot(a, axis)
+    return (a[0] - k * axis[0], a[1] - k * axis[1], a[2] - k * axis[2])
+
+
+def _vnorm(a: Vec3) -> float:
+    return math.sqrt(_vdot(a, a))
+
+
+def _vadd(a: Vec3, b: Vec3, k: float = 1.0) -> Vec3:
+    """a + k b."""
+    return (a[0] + k * b[0], a[1] + k * b[1], a[2] + k * b[2])
+
+
+def _vscale(a: Vec3, k: float) -> Vec3:
+    return (a[0] * k, a[1] * k, a[2] * k)
+
+
+def _vlin(p: float, a: Vec3, q: float, b: Vec3) -> Vec3:
+    """p a + q b."""
+    return (p * a[0] + q * b[0], p * a[1] + q * b[1], p * a[2] + q * b[2])
+
+
+def _wrap1(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 # ----------------------------------------------------------------------- swivel chart
 def swivel_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The zero-swivel direction e0 and its +swivel partner e90 of each limb.
@@ -174,6 +233,25 @@ def swivel_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = _norm(e0)
     e0 = e0 / n[..., None]
     return e0, _SIGN[:, None] * _cross(d, e0)
+
+
+_REF_T: Final[tuple[Vec3, ...]] = tuple(tuple(map(float, r)) for r in _REF)  # type: ignore[misc]
+_ALT_T: Final[tuple[Vec3, ...]] = tuple(tuple(map(float, r)) for r in _ALT)  # type: ignore[misc]
+_SIGN_T: Final[tuple[float, ...]] = tuple(map(float, _SIGN))
+_SIDE_T: Final[tuple[float, ...]] = tuple(map(float, _SIDE))
+_IS_ARM_T: Final[tuple[bool, ...]] = tuple(map(bool, _IS_ARM))
+
+
+def swivel_basis1(limb: int, d: Vec3) -> tuple[Vec3, Vec3]:
+    """:func:`swivel_basis` of one limb (index in ``conventions.LIMBS``), floats."""
+    ref = _REF_T[limb]
+    e0 = _vperp(ref, d)
+    n = _vnorm(e0)
+    if n < _REF_EPS:
+        e0 = _vperp(_ALT_T[limb], d)
+        n = _vnorm(e0)
+    e0 = (e0[0] / n, e0[1] / n, e0[2] / n)
+    return e0, _vscale(_vcross(d, e0), _SIGN_T[limb])
 
 
 def swivel_angle(
@@ -249,6 +327,7 @@ class SwivelModel:
         if const.shape != (4,) or not np.all(np.isfinite(const)):
             raise ValueError(f"SwivelModel.constant: expected 4 finite angles (rad), got {self.constant!r}")
         object.__setattr__(self, "constant", const)
+        object.__setattr__(self, "_const_t", tuple(map(float, const)))
         if self.kind == "constant":
             return
         if self.kind != "pole":
@@ -264,10 +343,22 @@ class SwivelModel:
                 raise ValueError(f"SwivelModel.{name}: expected finite ({exps.shape[0]}, 3), got {c.shape}")
             object.__setattr__(self, name, c)
         object.__setattr__(self, "exponents", exps)
-        # (4, K, 3) coefficients per limb slot, for one einsum in angle().
+        # (4, K, 3) coefficients per limb slot, for one matmul in angle().
         object.__setattr__(
             self, "_coef4", np.stack([self.coef_arm if arm else self.coef_leg for arm in _IS_ARM])
         )
+        # The same as (a, b, c, c0, c1, c2) rows of floats per kind, for angle1(); the
+        # rows whose coefficients are all zero (padding) are dropped.
+        rows = {}
+        for kind, coef in (("arm", self.coef_arm), ("leg", self.coef_leg)):
+            rows[kind] = tuple(
+                (int(a), int(b), int(c), float(x), float(y), float(z))
+                for (a, b, c), (x, y, z) in zip(exps, coef, strict=True)
+                if x != 0.0 or y != 0.0 or z != 0.0
+            )
+        object.__setattr__(self, "_rows", tuple(rows["arm" if arm else "leg"] for arm in _IS_ARM))
+        object.__setattr__(self, "_degree", int(exps.max(initial=0)))
+
 
     # -- constructors ---------------------------------------------------------------
     @classmethod
@@ -354,6 +445,29 @@ class SwivelModel:
         # A pole (nearly) along the limb says nothing: fall back on the constant there.
         weak = np.hypot(x, y) < 1e-6
         return np.where(weak, self.constant, np.arctan2(y, x))
+
+    def angle1(self, limb: int, d: Vec3, e0: Vec3, e90: Vec3) -> float:
+        """:meth:`angle` of one limb (index), floats; ``e0, e90 = swivel_basis1(limb, d)``."""
+        if self.kind == "constant":
+            return self._const_t[limb]
+        m = _SIDE_T[limb]
+        x, y, z = d[0], m * d[1], d[2]
+        px, py, pz = [1.0, x], [1.0, y], [1.0, z]
+        for _ in range(self._degree - 1):
+            px.append(px[-1] * x)
+            py.append(py[-1] * y)
+            pz.append(pz[-1] * z)
+        p0 = p1 = p2 = 0.0
+        for a, b, c, c0, c1, c2 in self._rows[limb]:
+            f = px[a] * py[b] * pz[c]
+            p0 += f * c0
+            p1 += f * c1
+            p2 += f * c2
+        p = (p0, m * p1, p2)
+        u, v = _vdot(p, e0), _vdot(p, e90)
+        if math.hypot(u, v) < 1e-6:
+            return self._const_t[limb]
+        return math.atan2(v, u)
 
 
 # -------------------------------------------------------------------------- the limbs
@@ -497,6 +611,23 @@ def middle_joint(
     return mid, (length < lo) | (length > hi)
 
 
+class Limb(NamedTuple):
+    """One solved limb, body frame (floats; see :class:`LimbSolution` for the fields)."""
+
+    lat: float
+    lon: float
+    swivel: float
+    flex: float
+    mid: Vec3
+    end: Vec3
+    lower: Vec3
+    tip_dir: Vec3
+    clamped: bool
+    residual: float
+    phi_offset: float
+    slope: float
+
+
 @dataclass(frozen=True)
 class LimbSolution:
     """The solved limbs of one frame (or of a stack), body frame.
@@ -527,9 +658,126 @@ class LimbSolution:
     slope: np.ndarray
 
 
-#: ``swivel(d, basis)``: unit directions (..., 4, 3) and their ``swivel_basis`` (or None)
-#: → swivel (..., 4) rad, e.g. :meth:`SwivelModel.angle`.
-SwivelTarget = Callable[[np.ndarray, "tuple[np.ndarray, np.ndarray] | None"], np.ndarray]
+#: ``swivel(limb, d, e0, e90) -> rad``: the target swivel of limb ``limb`` (index) for the
+#: unit direction d and its ``swivel_basis1``, e.g. :meth:`SwivelModel.angle1`.
+SwivelTarget = Callable[[int, Vec3, Vec3, Vec3], float]
+
+
+def solve_limb(
+    limb: int,
+    root: Vec3,
+    goal: Vec3,
+    l1: float,
+    l2: float,
+    along: float,
+    across: float,
+    swivel: SwivelTarget,
+    *,
+    flex_prior: float = 0.0,
+    phi_offset: float = 0.0,
+    slope: float = -1.0,
+    max_iter: int = 8,
+    tol: float = 1e-9,
+) -> Limb:
+    """Analytic IK of one limb for a goal rigid with link 2 (§5.3), in floats.
+
+    limb : index in ``conventions.LIMBS`` (sets the swivel chart).
+    root, goal : (x, y, z) m, shoulder/hip and the point to reach, body frame. The goal
+        sits at ``end + (along - l2) s + across (n × s)`` with s the unit link-2 direction
+        and n the hinge axis: ``along = l2, across = 0`` makes it the wrist/ankle itself,
+        ``along = l2 + hand/2, across = 0`` the hand blob, ``along = l2, across = foot/2``
+        the foot blob.
+    l1, l2, along, across : m.
+    swivel : the target swivel (see :data:`SwivelTarget`).
+    flex_prior : rad; where two solutions exist (below) the one whose flexion is nearer
+        wins. Pass the previous frame's flexion for continuity; 0 prefers the straighter.
+    phi_offset, slope : warm start: the previous frame's :attr:`Limb.phi_offset` and
+        :attr:`Limb.slope` (defaults: cold start).
+    max_iter, tol : the secant search (rad). A goal that *is* the end converges at once.
+    Returns :class:`Limb`.
+
+    Method. The middle joint lies on the circle of the triangle (root, mid, goal) with
+    sides l1 and ``L2' = hypot(along, across)`` about the root → goal line; the search
+    finds the angle φ on it whose swivel about the root → *end* line equals the model's
+    (a secant on the residual, slope ≈ -1). Goals out of reach are clamped onto the
+    reachable shell ``[hypot(l1 - along, across), l1 + L2']`` (fully folded to straight;
+    ``[|l1 - l2|, l1 + l2]`` for a wrist/ankle goal); a goal at the root points the limb
+    down the body axis.
+
+    Two solutions: ``|goal - root|² = l1² + L2'² + 2 l1 L2' cos(κ - γ)`` with κ the
+    flexion and γ = atan(across/along), so κ = γ ± δ. With the goal off link 2's axis (a
+    foot blob, γ ≈ 0.3 rad) a nearly straight leg (κ < 2γ) has two: κ and 2γ - κ put the
+    foot's centre in the same place with the same swivel. ``flex_prior`` chooses. Arms
+    (``across = 0``) have one.
+    """
+    sig = _SIGN_T[limb]
+    l2e = math.hypot(along, across)
+    cg, sg = along / l2e, across / l2e
+    gamma = math.atan2(sg, cg)
+
+    v = (goal[0] - root[0], goal[1] - root[1], goal[2] - root[2])
+    dist = _vnorm(v)
+    dp = _vscale(v, 1.0 / dist) if dist > 1e-12 else (0.0, 0.0, -1.0)
+    # The reachable shell: from the knee folded (κ = π) to the triangle straight (κ = γ).
+    lo, hi = math.hypot(l1 - along, across), l1 + l2e
+    lc = min(max(dist, lo), hi)
+    clamped = dist < lo - 1e-12 or dist > hi + 1e-12
+    cos_a = min(max((l1 * l1 + lc * lc - l2e * l2e) / (2.0 * l1 * lc), -1.0), 1.0)
+    sin_a = math.sqrt(1.0 - cos_a * cos_a)
+    goal_c = _vadd(root, dp, lc)
+    e0p, e90p = swivel_basis1(limb, dp)
+    target_p = swivel(limb, dp, e0p, e90p)
+    # Choose the branch up front: κ = γ - δ where that is a real flexion nearer the prior.
+    delta = math.acos(min(max((lc * lc - l1 * l1 - l2e * l2e) / (2.0 * l1 * l2e), -1.0), 1.0))
+    k_minus, k_plus = gamma - delta, min(gamma + delta, math.pi)
+    branch = -1.0 if k_minus >= 0.0 and abs(k_minus - flex_prior) < abs(k_plus - flex_prior) else 1.0
+    # mid = base + cos φ ring0 + sin φ ring90; the hinge n = dp × e' = σ (cos φ e90' -
+    # sin φ e0'); link 2 is the mid → goal direction w turned by -γ about ±n.
+    base = _vadd(root, dp, l1 * cos_a)
+    ring0, ring90 = _vscale(e0p, l1 * sin_a), _vscale(e90p, l1 * sin_a)
+    turn = branch * sig * sg
+    straight_tol = _STRAIGHT_EPS * l1
+
+    def evaluate(phi: float) -> tuple:
+        c, s_ = math.cos(phi), math.sin(phi)
+        mid = _vadd(base, _vlin(c, ring0, s_, ring90))
+        w = _vscale((goal_c[0] - mid[0], goal_c[1] - mid[1], goal_c[2] - mid[2]), 1.0 / l2e)
+        nw = _vcross(_vlin(c, e90p, -s_, e0p), w)
+        s = _vlin(cg, w, -turn, nw)
+        end = _vadd(mid, s, l2)
+        d = (end[0] - root[0], end[1] - root[1], end[2] - root[2])
+        d = _vscale(d, 1.0 / _vnorm(d))
+        e0, e90 = swivel_basis1(limb, d)
+        off = (mid[0] - root[0], mid[1] - root[1], mid[2] - root[2])
+        x, y = _vdot(off, e0), _vdot(off, e90)
+        target = swivel(limb, d, e0, e90)
+        sw = target if math.hypot(x, y) <= straight_tol else math.atan2(y, x)
+        return (mid, end, s, d, sw, e0, e90, off), _wrap1(target - sw)
+
+    phi = target_p + phi_offset
+    state, res = evaluate(phi)
+    # Secant on g(φ) = target - swivel; a slope that is flat or of the wrong sign falls
+    # back on the first-order -1.
+    slope = slope if slope < -0.2 else -1.0
+    for _ in range(max_iter):
+        if abs(res) <= tol:
+            break
+        step = -res / slope
+        res_old = res
+        phi += step
+        state, res = evaluate(phi)
+        if abs(step) > 1e-12:
+            new = (res - res_old) / step
+            if new < -0.2:
+                slope = new
+
+    mid, end, s, d, sw, e0, e90, off = state
+    lat = math.atan2(d[2], math.hypot(d[0], d[1]))
+    lon = math.atan2(d[1], d[0])
+    flex = math.atan2(_vnorm(_vcross(off, s)), _vdot(off, s))
+    e = _vlin(math.cos(sw), e0, math.sin(sw), e90)
+    tip_dir = s if _IS_ARM_T[limb] else _vcross(_vcross(d, e), s)
+    return Limb(lat, lon, sw, flex, mid, end, s, tip_dir, clamped, abs(res), _wrap1(phi - target_p), slope)
 
 
 def solve_limbs(
@@ -539,165 +787,85 @@ def solve_limbs(
     l2: np.ndarray,
     along: np.ndarray,
     across: np.ndarray,
-    swivel: SwivelTarget,
+    swivel: SwivelModel,
     *,
     flex_prior: np.ndarray | float = 0.0,
-    phi_offset: np.ndarray | float = 0.0,
-    slope: np.ndarray | float = -1.0,
     max_iter: int = 8,
-    tol: float = 1e-10,
+    tol: float = 1e-9,
 ) -> LimbSolution:
-    """Analytic IK of the four limbs for goals rigid with link 2 (§5.3).
+    """:func:`solve_limb` over stacks of the four limbs (a loop; for tests and batches).
 
-    root : (..., 4, 3) or (4, 3) m, shoulders/hips, body frame.
-    goal : (..., 4, 3) m, body frame, finite: the point to reach, which sits at
-        ``end + (along - l2) s + across (n × s)`` with s the unit link-2 direction and n
-        the hinge axis; so ``along = l2, across = 0`` makes the goal the wrist/ankle
-        itself, ``along = l2 + hand/2, across = 0`` the hand blob, and ``along = l2,
-        across = foot/2`` the foot blob.
-    l1, l2, along, across : (..., 4) or (4,) m.
-    swivel : callable ``swivel(d, basis)``, unit directions ``d (..., 4, 3)`` (root →
-        end) and their :func:`swivel_basis` → swivel (..., 4) rad; usually
-        :meth:`SwivelModel.angle`.
-    flex_prior : (..., 4) rad (or a scalar): where two solutions exist (below), the one
-        whose flexion is nearer this wins. Pass the previous frame's flexion for
-        continuity; 0 (default) prefers the straighter limb.
-    phi_offset : (..., 4) rad (or a scalar), warm start: the search starts at the model's
-        swivel about the root → goal line plus this; pass the previous frame's
-        :attr:`LimbSolution.phi_offset` (the two lines' swivels differ smoothly).
-    slope : (..., 4) or scalar, the first step's slope of the residual (model swivel -
-        swivel) over the circle's angle; -1 (default) is right to first order, the
-        previous frame's :attr:`LimbSolution.slope` is better.
-    max_iter, tol : the secant search on the circle of the middle joint (rad). A goal
-        that *is* the end converges in one step.
-    Returns :class:`LimbSolution`.
-
-    Goals out of reach are clamped onto the shell ``[|l1 - L2'|, l1 + L2']`` with
-    ``L2' = hypot(along, across)``; a goal at the root itself (no direction) points the
-    limb straight down the body axis.
-
-    Two solutions: with the goal off link 2's axis (a foot blob, ``across > 0``) the
-    limb is ambiguous when nearly straight: a flexion κ < 2γ (γ = atan(across/along),
-    ~0.3 rad for human feet) and the flexion 2γ - κ with the ankle further back put the
-    foot's centre in the same place with the same swivel (the distance root → goal is
-    symmetric in κ about γ). ``flex_prior`` chooses. Arms (``across = 0``) have one.
+    root : (4, 3) or (..., 4, 3) m body frame.  goal : (..., 4, 3) m body frame, finite.
+    l1, l2, along, across : (4,) m.  swivel : a :class:`SwivelModel`.
+    flex_prior : (..., 4) rad or a scalar.
+    Returns :class:`LimbSolution` with arrays of the goal's leading shape.
     """
-    root, goal = np.asarray(root, dtype=np.float64), np.asarray(goal, dtype=np.float64)
-    l1, l2, along, across = (np.asarray(x, dtype=np.float64) for x in (l1, l2, along, across))
-    l2e = np.hypot(along, across)
-    cg, sg = along / l2e, across / l2e
-    gamma = np.arctan2(sg, cg)
-
-    v = goal - root
-    dist = _norm(v)
-    ok = dist > 1e-12
-    dp = np.where(ok[..., None], v / np.where(ok, dist, 1.0)[..., None], np.array([0.0, 0.0, -1.0]))
-    lo, hi = np.abs(l1 - l2e), l1 + l2e
-    lc = np.minimum(np.maximum(dist, lo), hi)
-    clamped = (dist < lo - 1e-12) | (dist > hi + 1e-12)
-    cos_a = np.minimum(np.maximum((l1 * l1 + lc * lc - l2e * l2e) / (2.0 * l1 * lc), -1.0), 1.0)
-    sin_a = np.sqrt(1.0 - cos_a * cos_a)
-    goal_c = root + lc[..., None] * dp
-    e0p, e90p = swivel_basis(dp)
-    target_p = np.asarray(swivel(dp, (e0p, e90p)), dtype=np.float64)
-    # The flexion follows from the root → goal distance alone:
-    # |goal - root|² = l1² + L2'² + 2 l1 L2' cos(κ - γ), so κ = γ ± δ (see the docstring).
-    # Choose the branch up front: κ = γ - δ when it is a real flexion and nearer the prior.
-    delta = np.arccos(np.minimum(np.maximum((lc * lc - l1 * l1 - l2e * l2e) / (2.0 * l1 * l2e), -1.0), 1.0))
-    k_minus, k_plus = gamma - delta, np.minimum(gamma + delta, math.pi)
-    use_minus = (k_minus >= 0.0) & (np.abs(k_minus - flex_prior) < np.abs(k_plus - flex_prior))
-    # On the whole circle of mid, link 2 is the mid → goal direction turned by -γ about
-    # +n (κ = γ + δ) or about -n (κ = γ - δ), n = dp × e'.
-    branch = np.where(use_minus, -1.0, 1.0)[..., None]
-
-    # Loop invariants (the loop runs a few times per frame, so every numpy call counts):
-    # mid = base + cos φ ring0 + sin φ ring90 is the circle of the middle joint; the hinge
-    # n = dp × e' = σ (cos φ e90' - sin φ e0'), so link 2 is s = cg w - (branch σ sg) n' × w.
-    base = root + (l1 * cos_a)[..., None] * dp
-    ring0, ring90 = (l1 * sin_a)[..., None] * e0p, (l1 * sin_a)[..., None] * e90p
-    inv_l2e = (1.0 / l2e)[..., None]
-    turn = branch * (_SIGN * sg)[..., None]
-    cg3, l2_3 = cg[..., None], l2[..., None]
-    straight_tol = _STRAIGHT_EPS * l1
-
-    def evaluate(phi: np.ndarray) -> tuple[np.ndarray, ...]:
-        c, s_ = np.cos(phi)[..., None], np.sin(phi)[..., None]
-        mid = base + c * ring0 + s_ * ring90
-        w = (goal_c - mid) * inv_l2e  # unit mid → goal
-        s = cg3 * w - turn * _cross(c * e90p - s_ * e0p, w)
-        end = mid + l2_3 * s
-        d = end - root
-        d = d / np.sqrt(_dot(d, d))[..., None]
-        e0, e90 = swivel_basis(d)
-        off = mid - root
-        x, y = _dot(off, e0), _dot(off, e90)
-        target = swivel(d, (e0, e90))
-        sw = np.where(np.hypot(x, y) <= straight_tol, target, np.arctan2(y, x))
-        return (mid, end, s, d, sw, e0, e90), wrap(target - sw)
-
-    phi = target_p + phi_offset
-    (mid, end, s, d, sw, e0, e90), res = evaluate(phi)
-    # Secant on g(phi) = target - swivel, slope ≈ -1, guarded against flat spots and
-    # wrong signs (then the first-order slope -1 is used).
-    slope = np.where(np.asarray(slope) < -0.2, slope, -1.0) + np.zeros_like(res)
-    for _ in range(max_iter):
-        if float(np.max(np.abs(res))) <= tol:
-            break
-        step = np.where(np.abs(res) > tol, -res / slope, 0.0)
-        phi_old, res_old = phi, res
-        phi = phi + step
-        (mid, end, s, d, sw, e0, e90), res = evaluate(phi)
-        moved = np.abs(step) > 1e-12
-        new = (res - res_old) / np.where(moved, step, 1.0)
-        slope = np.where(moved & (new < -0.2), new, slope)
-
-    lat, lon = _lat_lon(d)
-    upper = mid - root
-    flex = np.arctan2(_norm(_cross(upper, s)), _dot(upper, s))
-    e = np.cos(sw)[..., None] * e0 + np.sin(sw)[..., None] * e90
-    tip_dir = np.where(_IS_ARM[:, None], s, _cross(_cross(d, e), s))
-    return LimbSolution(lat, lon, sw, flex, mid, end, s, tip_dir, clamped, np.abs(res), wrap(phi - target_p), slope)
+    goal = np.asarray(goal, dtype=np.float64)
+    if goal.shape[-2:] != (4, 3):
+        raise ValueError(f"goal: expected (..., 4, 3), got {goal.shape}")
+    lead = goal.shape[:-2]
+    root = np.broadcast_to(np.asarray(root, dtype=np.float64), goal.shape)
+    prior = np.broadcast_to(np.asarray(flex_prior, dtype=np.float64), goal.shape[:-1])
+    consts = [np.broadcast_to(np.asarray(x, dtype=np.float64), (4,)).tolist() for x in (l1, l2, along, across)]
+    out = []
+    for idx in np.ndindex(*lead):
+        r, g, p = root[idx].tolist(), goal[idx].tolist(), prior[idx].tolist()
+        for i in range(4):
+            out.append(
+                solve_limb(
+                    i, tuple(r[i]), tuple(g[i]), consts[0][i], consts[1][i], consts[2][i], consts[3][i],
+                    swivel.angle1, flex_prior=p[i], max_iter=max_iter, tol=tol,
+                )
+            )
+    fields = list(zip(*out, strict=True)) if out else [[] for _ in Limb._fields]
+    arrays = {}
+    for name, values in zip(Limb._fields, fields, strict=True):
+        a = np.array(values)
+        arrays[name] = a.reshape(lead + (4,) + a.shape[1:])
+    return LimbSolution(**arrays)
 
 
-def fuse_hints(
-    blob: np.ndarray,
-    hint: np.ndarray,
-    lower: np.ndarray,
-    l3: np.ndarray,
+def fuse_hint(
+    limb: int,
+    blob: Vec3,
+    hint: Vec3,
+    lower: Vec3,
+    tip_length: float,
     *,
     weight: float,
-    arm_offset: float,
-    leg_offset: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Wrist/ankle goals from a hand/foot blob and a cuff hint (any common frame).
+    offset: float,
+) -> tuple[Vec3, Vec3]:
+    """A wrist/ankle goal from a hand/foot blob and a cuff hint (any common frame).
 
-    blob : (..., 4, 3) m, hand/foot blob centres.  hint : (..., 4, 3) m, the wrist/ankle
-        hints (both finite where used).  lower : (..., 4, 3) unit link-2 directions
-        (forearm/shank, elbow → wrist) from a blob-only solve, used for the legs only.
-    l3 : (4,) m hand/foot lengths.
+    limb : index in ``conventions.LIMBS`` (arms 0, 1; legs 2, 3).
+    blob : m, the hand/foot blob centre.  hint : m, the wrist/ankle hint.
+    lower : unit link-2 direction (elbow → wrist, knee → ankle), e.g. the previous
+        frame's; used for the legs' cuff offset only.
+    tip_length : m, hand or foot length.
     weight : in [0, 1], the hint's share of the fused position.
-    arm_offset, leg_offset : m, how far up the forearm/shank (towards the elbow/knee) the
-        hint lies from the joint (the cuff's distance; 0 = the hint is the joint).
-    Returns goal (..., 4, 3) m (the fused wrist/ankle) and direction (..., 4, 3): for
-    arms the forearm direction ``unit(blob - hint)``, for legs the foot direction
-    ``unit(blob - ankle_from_hint)``.
+    offset : m, how far up the forearm/shank (towards the elbow/knee) the hint lies from
+        the joint (the cuff's distance; 0 = the hint is the joint).
+    Returns the fused wrist/ankle (m) and a direction: for an arm the forearm direction
+    ``unit(blob - hint)``, for a leg the foot direction ``unit(blob - ankle from hint)``.
 
     Arms: the hint lies on the forearm's axis behind the wrist and the hand blob beyond
     it, so ``u = unit(hand - hint)`` is the forearm direction whatever the cuff's distance;
-    from the blob the wrist is ``hand - hand/2 · u``, from the hint ``hint + arm_offset · u``.
-    Legs: the ankle from the hint is ``hint + leg_offset · s`` (s from ``lower``), the foot
-    direction ``t = unit(foot - that)`` and the ankle from the blob ``foot - foot/2 · t``.
-    Both estimates lie on one line through the blob, so the fusion only sets the distance.
-    With exact hints both are exact, whatever the weight.
+    from the blob the wrist is ``hand - hand/2 · u``, from the hint ``hint + offset · u``.
+    Legs: the ankle from the hint is ``hint + offset · lower``, the foot direction
+    ``t = unit(foot - that)`` and the ankle from the blob ``foot - foot/2 · t``. Both
+    estimates lie on one line through the blob, so the fusion only sets the distance
+    along it; with exact hints both are exact, whatever the weight.
     """
-    arm = _IS_ARM[:, None]
-    u = _unit(blob - hint)
-    ankle_h = hint + leg_offset * lower
-    t = _unit(blob - ankle_h)
-    direction = np.where(arm, u, t)
-    from_hint = np.where(arm, hint + arm_offset * u, ankle_h)
-    from_blob = blob - 0.5 * l3[:, None] * direction
-    return (1.0 - weight) * from_blob + weight * from_hint, direction
+    if _IS_ARM_T[limb]:
+        u = _vadd(blob, hint, -1.0)
+        u = _vscale(u, 1.0 / _vnorm(u))
+        from_hint = _vadd(hint, u, offset)
+    else:
+        from_hint = _vadd(hint, lower, offset)
+        u = _vadd(blob, from_hint, -1.0)
+        u = _vscale(u, 1.0 / _vnorm(u))
+    from_blob = _vadd(blob, u, -0.5 * tip_length)
+    return _vlin(1.0 - weight, from_blob, weight, from_hint), u
 
 
 # ---------------------------------------------------------------------- body and root
@@ -718,32 +886,6 @@ def neck_from_length(length: float, dims: BodyDims, max_pitch: float = math.pi /
     return pitch, beta
 
 
-# One frame's root is a handful of 3-vectors: plain floats beat numpy's per-call cost ~20x.
-Vec3 = tuple[float, float, float]
-
-
-def _v(x: np.ndarray | Vec3) -> Vec3:
-    a, b, c = (float(t) for t in x)
-    return a, b, c
-
-
-def _vdot(a: Vec3, b: Vec3) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _vcross(a: Vec3, b: Vec3) -> Vec3:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _vperp(a: Vec3, axis: Vec3) -> Vec3:
-    k = _vdot(a, axis)
-    return (a[0] - k * axis[0], a[1] - k * axis[1], a[2] - k * axis[2])
-
-
-def _vnorm(a: Vec3) -> float:
-    return math.sqrt(_vdot(a, a))
-
-
 def feet_line_forward(left_foot: np.ndarray, right_foot: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """The facing direction implied by the feet line (eq. 6), perpendicular to ``axis``.
 
@@ -762,19 +904,19 @@ def feet_line_forward(left_foot: np.ndarray, right_foot: np.ndarray, axis: np.nd
     return np.array(_vcross((f[0] / n, f[1] / n, f[2] / n), a))
 
 
-def heading_axis(axis: np.ndarray, cues: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
+def heading_axis(axis: np.ndarray | Vec3, cues, weights) -> np.ndarray | None:
     """The weighted mean heading of several cues, perpendicular to the body axis.
 
-    axis : (3,) unit body axis, world.  cues : (K, 3) forward directions, world (any
-    length; non-finite rows ignored).  weights : (K,) >= 0.
+    axis : (3,) unit body axis, world.  cues : K forward directions (3,), world (any
+    length; non-finite rows ignored; an array (K, 3) or a list).  weights : K weights >= 0.
     Returns (3,) unit x axis of the body, or None if no usable cue (all NaN, zero weight,
     or along the axis). Each cue is projected off the axis and normalised before
     weighting, so the weights alone say how much each counts.
     """
     a = _v(axis)
     sx = sy = sz = 0.0
-    for cue, w in zip(np.asarray(cues, dtype=np.float64).tolist(), np.asarray(weights).tolist(), strict=True):
-        c = _vperp((cue[0], cue[1], cue[2]), a)
+    for cue, w in zip(cues, weights, strict=True):
+        c = _vperp(_v(cue), a)
         n = _vnorm(c)
         if not (math.isfinite(n) and n > 1e-6 and w > 0):
             continue

@@ -3,41 +3,46 @@
 Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geometry):
 
 1. *Root* (§5.3). Body axis ∥ head blob - torso blob, tilted back by the lean that the
-   neck pitch adds (``neck="length"``: the pitch comes from the blobs' distance, nods
-   taken forward; ``neck="axis"``: the seed's pitch 0). Heading (pan, eq. 6): a weighted
-   mean of forward cues perpendicular to the body axis: the feet line's normal with the
-   left foot on the left (``feet_line_weight``, optionally down-weighted when the feet
-   are far apart, as in a stride, where the feet line runs *along* the heading:
-   ``feet_line_soft_m``), each foot's ``foot blob - ankle hint`` direction (feet point
-   forward, ``toe_weight``) and the previous frame's heading (``heading_memory``, a
-   low-pass). Pelvis = torso blob - neck_height/2 along the axis.
+   neck pitch adds (``neck="length"``: the pitch comes from the blobs' distance,
+   low-passed over frames, nods taken forward; ``neck="axis"``: the seed's pitch 0).
+   Heading (pan, eq. 6): a weighted mean of forward cues perpendicular to the body axis:
+   the feet line's normal with the left foot on the left (``feet_line_weight``,
+   down-weighted when the feet are far apart, as in a stride, where the feet line runs
+   *along* the heading: ``feet_line_soft_m``), each foot's ``foot blob - ankle hint``
+   direction (feet point forward, ``toe_weight``) and the previous frame's heading
+   (``heading_memory``, a low-pass). Pelvis = torso blob - neck_height/2 along the axis.
 2. *Goals*. Without hints a limb reaches for its blob, which is rigid with link 2 (the
    hand blob half a hand beyond the wrist on the forearm's axis; the foot blob half a foot
    off the ankle at a right angle to the shank), solved exactly by
-   :func:`~blobmocap.body.ik.solve_limbs`. With a wrist/ankle hint the goal is the wrist
-   /ankle itself, fused from hint and blob by :func:`~blobmocap.body.ik.fuse_hints`
-   (``hint_weight`` is the hint's share, the cuff's distance up the forearm/shank is
-   ``arm_hint_offset_m``/``leg_hint_offset_m``; the leg's uses the previous frame's shank
-   direction). A hint alone (blob unseen) is used as the goal.
+   :func:`~blobmocap.body.ik.solve_limb`. With a wrist/ankle hint the goal is the wrist
+   /ankle itself, fused from hint and blob by :func:`~blobmocap.body.ik.fuse_hint`
+   (``hint_weight`` is the hint's share, default 0.5: the two estimates lie on one line
+   through the blob and differ only in the distance along it; the cuff's distance up
+   the forearm/shank is ``arm_hint_offset_m``/``leg_hint_offset_m``; for legs that
+   correction needs the shank direction: the previous frame's, then a second pass with
+   this frame's). A hint alone (blob unseen) is used as the goal.
 3. *Limbs*. Swivel = the :class:`~blobmocap.body.ik.SwivelModel`'s characteristic
    angle; with hints it can be pulled towards the swivel the hint measures (the forearm
    direction fixes the elbow, the foot direction the knee's plane), by
-   ``hint_swivel_weight``. Flexion from the law of cosines, goals clamped onto the
-   reachable shell.
+   ``hint_swivel_weight`` (default 0: on real mocap the hand is not rigid with the
+   forearm and the measured swivel did worse than the smooth model). Flexion from the
+   law of cosines, goals clamped onto the reachable shell.
 4. *Continuity*. The analytic solution is unique given swivel and heading, so continuity
    comes from theirs: angles are unwrapped to the previous frame's (lat/lon also across
    the pole, (lat, lon) ≡ (π - lat, lon + π)); the rotation vector to the nearest
-   equivalent; where the foot blob leaves two solutions (a nearly straight leg) the one
-   with the flexion nearest the previous frame's wins; the search starts from the
-   previous frame's solution.
+   equivalent up to 3π/2; where the foot blob leaves two solutions (a nearly straight
+   leg) the one with the flexion nearest the previous frame's wins; the search starts
+   from the previous frame's solution. (The conventions' lat/lon chart has its pole at
+   straight down, where legs hang: there longitude turns fast, continuously.)
 5. *Missing data*. A limb with no goal (blob and hint NaN) holds its previous DOFs
    (body frame: it moves with the root); no torso or head blob holds the root and neck;
    before any data a neutral standing pose stands in. ``Pose.flags`` says what was held:
    ``held:root``, ``held:heading``, ``held:<limb>``, ``neutral:<what>``,
    ``clamped:<limb>``, ``hint:<limb>``, ``hint_only:<limb>``, ``unconverged:<limb>``.
 
-Joints are computed from the DOFs by :func:`~blobmocap.body.ik.pose_joints`, the same
-maths as ``model.forward_kinematics`` (tested equal) at a tenth of the cost.
+``Pose.joints`` is ``model.forward_kinematics(dofs)`` (tested equal to 1e-9 m), assembled
+from the solver's own points, which is cheaper. The per-frame path works in Python floats
+(see ``body/ik.py``); ``process()`` takes ~0.35-0.5 ms on the 2-core development machine.
 """
 
 from __future__ import annotations
@@ -59,7 +64,6 @@ _LEFT_FOOT, _RIGHT_FOOT = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 _TORSO, _HEAD = BLOB_INDEX["torso"], BLOB_INDEX["head"]
 _LIMB_BLOBS = np.array([BLOB_INDEX[b] for b in ("left_hand", "right_hand", "left_foot", "right_foot")])
 _N_HINTS = 4  # left_wrist, right_wrist, left_ankle, right_ankle (conventions.LIMBS order)
-_LAT, _LON, _SWIVEL, _FLEX = (ik.limb_dofs_index[:, k] for k in range(4))
 _NECK = DOFS.index("neck_pitch")
 _TWO_PI = 2.0 * math.pi
 _TOE_POWER = 2.0  # see _solve_root: toe cue weight ∝ (projected length / foot/2)²
@@ -77,6 +81,9 @@ class PoseConfig:
     neck : "length" (default; pitch from the head-torso distance, [our choice]) or
         "axis" (pitch 0, body axis exactly ∥ head - torso, the seed's).
     max_neck_pitch : rad, the largest pitch "length" reports.
+    neck_memory : weight of the previous frame's (smoothed) head-torso distance in
+        "length" mode (0 = none): near upright the pitch is the arccos of that distance,
+        so a centimetre of blob noise would swing it by ~0.3 rad.
     feet_line_weight : weight of the eq. 6 feet-line cue of the heading.
     feet_line_soft_m : m or None. When set, the feet-line weight is divided by
         ``1 + (|feet line| / feet_line_soft_m)²``: a long feet line is a stride, whose
@@ -86,24 +93,28 @@ class PoseConfig:
         the body axis (toes down) counts little.
     heading_memory : weight of the previous frame's heading (0 = none).
 
-    The heading defaults were chosen on the held-out real clips of
-    ``bench/characteristic_angle.py`` (blobs from real joints): eq. 6 alone (soft None,
-    memory 0) has median heading errors of 70-90° on walks and runs, where the feet line
-    runs along the heading mid-stride; soft 0.3 m + memory 3 brings the mean over clips
-    from 32° to 11° (MPJPE 6.6 → 4.6 cm); with exact hints the toe cues (weight 3) give 4.5°
-    (MPJPE 2.3 cm).
+    The heading and neck defaults were chosen on the held-out real clips of
+    ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
+    alone (soft None, memory 0) has median heading errors of 70-90° on walks and runs,
+    where the feet line runs along the heading mid-stride; soft 0.3 m + memory 3 brings
+    the mean over clips from 32° to 11° (MPJPE 6.6 → 4.6 cm); with exact hints the toe
+    cues (weight 3) give 4.5° (MPJPE 2.3 cm). ``neck="length"`` with memory 3 beat "axis"
+    at 0, 1 and 2 cm of blob noise (e.g. 4.3 vs 4.5 cm MPJPE at 1 cm); without the memory
+    it lost at 2 cm.
     hint_weight : in [0, 1], the hint's share of a fused wrist/ankle.
     hint_swivel_weight : in [0, 1], how far the swivel is pulled from the model's towards
         the one the hint measures (0 = the model's, the seed's characteristic angle).
     arm_hint_offset_m, leg_hint_offset_m : m >= 0, how far up the forearm/shank the cuff
         hint lies from the wrist/ankle joint.
-    max_iter, tol_rad : the limb solver's secant search (rad).
+    max_iter, tol_rad : the limb solver's secant search (rad; 1e-7 rad moves an elbow
+        by < 0.1 µm).
     """
 
     height_m: float | None = None
     swivel: ik.SwivelModel | str = "fitted"
     neck: Literal["length", "axis"] = "length"
     max_neck_pitch: float = 1.0
+    neck_memory: float = 3.0
     feet_line_weight: float = 1.0
     feet_line_soft_m: float | None = 0.3
     toe_weight: float = 3.0
@@ -113,7 +124,7 @@ class PoseConfig:
     arm_hint_offset_m: float = 0.0
     leg_hint_offset_m: float = 0.0
     max_iter: int = 8
-    tol_rad: float = 1e-9
+    tol_rad: float = 1e-7
 
     def __post_init__(self) -> None:
         if self.height_m is not None and not (math.isfinite(self.height_m) and self.height_m > 0):
@@ -126,6 +137,7 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.neck: expected 'length' or 'axis', got {self.neck!r}")
         for name in (
             "max_neck_pitch",
+            "neck_memory",
             "feet_line_weight",
             "toe_weight",
             "heading_memory",
@@ -151,28 +163,36 @@ class PoseConfig:
         return self.swivel if isinstance(self.swivel, ik.SwivelModel) else ik.SwivelModel.default(self.swivel)
 
 
-def _unwrap_to(angle: np.ndarray, previous: np.ndarray) -> np.ndarray:
+def _unwrap_to(angle: float, previous: float) -> float:
     """The representative of ``angle`` (mod 2π) nearest ``previous``."""
-    return previous + ik.wrap(angle - previous)
+    return previous + ik._wrap1(angle - previous)
 
 
-def _unwrap_lat_lon(lat: np.ndarray, lon: np.ndarray, lat0: np.ndarray, lon0: np.ndarray):
+def _unwrap_lat_lon(lat: float, lon: float, lat0: float, lon0: float) -> tuple[float, float]:
     """(lat, lon) or its twin (π - lat, lon + π), each mod 2π, whichever is nearer (lat0, lon0)."""
     a_lat, a_lon = _unwrap_to(lat, lat0), _unwrap_to(lon, lon0)
     b_lat, b_lon = _unwrap_to(math.pi - lat, lat0), _unwrap_to(lon + math.pi, lon0)
-    use_b = (b_lat - lat0) ** 2 + (b_lon - lon0) ** 2 < (a_lat - lat0) ** 2 + (a_lon - lon0) ** 2
-    return np.where(use_b, b_lat, a_lat), np.where(use_b, b_lon, a_lon)
+    if (b_lat - lat0) ** 2 + (b_lon - lon0) ** 2 < (a_lat - lat0) ** 2 + (a_lon - lon0) ** 2:
+        return b_lat, b_lon
+    return a_lat, a_lon
 
 
 def _unwrap_rotvec(v: np.ndarray, previous: np.ndarray) -> np.ndarray:
-    """The rotation vector equivalent to ``v`` (angle + 2πk about the same axis) nearest ``previous``."""
+    """The rotation vector equivalent to ``v`` nearest ``previous``, of angle <= 3π/2.
+
+    v : (3,) rad with angle θ in [0, π] (``ik.rotvec_from_matrix``). The candidates are
+    θ a and (θ - 2π) a about the same axis a, so a turn continues smoothly through π
+    (facing backwards). Past 3π/2 the vector restarts from the canonical one: near 2π
+    (≡ 0) a rotation vector's axis is ill-conditioned and cannot stay continuous through
+    whole turns about a tilting axis.
+    """
     angle = math.sqrt(float(v @ v))
-    if angle < 1e-9:
-        axis = previous / max(math.sqrt(float(previous @ previous)), 1e-12)
-    else:
-        axis = v / angle
-    k = round((float(axis @ previous) - angle) / _TWO_PI)
-    return axis * (angle + _TWO_PI * k) if angle >= 1e-9 or k != 0 else v
+    if angle < 0.5 * math.pi:
+        return v
+    other = v * ((angle - _TWO_PI) / angle)
+    if float((other - previous) @ (other - previous)) < float((v - previous) @ (v - previous)):
+        return other
+    return v
 
 
 class PoseStage:
@@ -191,14 +211,17 @@ class PoseStage:
 
     def _reset_state(self) -> None:
         self._dofs: np.ndarray | None = None  # (23,) previous output
-        self._x_prev: np.ndarray | None = None  # (3,) previous body x axis, world
-        self._limb_ok = np.zeros(4, dtype=bool)  # limbs solved at least once
-        self._lower = np.tile([0.0, 0.0, -1.0], (4, 1))  # (4, 3) previous link-2 dirs, body
-        self._phi_offset = np.zeros(4)
-        self._slope = np.full(4, -1.0)
+        self._x_prev: tuple | None = None  # previous body x axis, world
+        self._neck_length: float | None = None  # previous (smoothed) torso-head distance, m
+        # Per limb (conventions.LIMBS order): solved at least once; previous link-2
+        # direction (body frame); search warm starts; (mid, end, tip) body frame, m.
+        self._limb_ok = [False] * 4
+        self._lower = [(0.0, 0.0, -1.0)] * 4
+        self._phi_offset = [0.0] * 4
+        self._slope = [-1.0] * 4
+        self._points = list(self._neutral_points) if self.dims is not None else [((0.0,) * 3,) * 3] * 4
         self._R = np.eye(3)  # previous world_from_body
         self._pelvis = np.zeros(3)  # previous pelvis, m world
-        self._points = self._neutral_points.copy() if self.dims is not None else np.zeros((3, 4, 3))
         self.last_flags: tuple[str, ...] = ()
 
     # -- stage contract ---------------------------------------------------------
@@ -217,16 +240,19 @@ class PoseStage:
         self.config, self.dims = config, dims
         self._swivel = config.swivel_model()
         c = ik.limb_constants(dims)
-        self._root, self._l1, self._l2, self._l3 = c["root"], c["l1"], c["l2"], c["l3"]
-        is_arm = c["is_arm"]
+        # Per-limb constants as floats (the per-frame path works in floats).
+        self._root = [tuple(r) for r in c["root"].tolist()]
+        self._l1, self._l2, self._l3 = c["l1"].tolist(), c["l2"].tolist(), c["l3"].tolist()
+        is_arm = c["is_arm"].tolist()
         # Blob goals: hand blob on the forearm axis, foot blob at a right angle (ik docstring).
-        self._blob_along = np.where(is_arm, self._l2 + 0.5 * self._l3, self._l2)
-        self._blob_across = np.where(is_arm, 0.0, 0.5 * self._l3)
-        self._is_arm = is_arm
+        limbs = list(zip(self._l2, self._l3, is_arm, strict=True))
+        self._blob_along = [l2 + 0.5 * l3 if arm else l2 for l2, l3, arm in limbs]
+        self._blob_across = [0.0 if arm else 0.5 * l3 for _, l3, arm in limbs]
         self._neutral = standing_dofs(dims)
         q = self._neutral[ik.limb_dofs_index]
-        # (mid, end, tip) of the neutral limbs, (3, 4, 3) m body frame, for limbs never seen.
-        self._neutral_points = np.stack(ik.limb_points(q[:, 0], q[:, 1], q[:, 2], q[:, 3], self._root, self._l1, self._l2, self._l3))
+        mid, end, tip = ik.limb_points(q[:, 0], q[:, 1], q[:, 2], q[:, 3], c["root"], c["l1"], c["l2"], c["l3"])
+        # (mid, end, tip) of the neutral limbs, m body frame, for limbs never seen.
+        self._neutral_points = [tuple(map(tuple, p)) for p in np.stack([mid, end, tip], axis=1).tolist()]
         self._reset_state()
         return self
 
@@ -253,10 +279,12 @@ class PoseStage:
         DOFs, assembled from the solver's own points, which is cheaper)."""
         if self._dofs is None:
             raise ValueError("PoseStage.last_joints: no frame solved yet")
-        mid, end, tip = self._points
+        mid, end, tip = (np.array(p) for p in zip(*self._points, strict=True))
         return ik.assemble_joints(self._R, self._pelvis, float(self._dofs[_NECK]), mid, end, tip, self.dims)
 
     # -- the work -------------------------------------------------------------------
+    # One frame is a few 3-vectors: the per-frame path works in Python floats, which on
+    # arrays this small are several times faster than numpy calls (ik.py, "one-frame").
     def solve(self, xyz: np.ndarray, hints: np.ndarray | None = None) -> tuple[np.ndarray, tuple[str, ...]]:
         """The DOFs (23,) and flags of one frame, from raw arrays (see :meth:`process`)."""
         if self.dims is None:
@@ -269,10 +297,11 @@ class PoseStage:
             if hints.shape != (_N_HINTS, 3):
                 raise ValueError(f"hints: expected ({_N_HINTS}, 3), got {hints.shape}")
         flags: list[str] = []
-        prev = self._dofs
-        dofs = (self._neutral if prev is None else prev).copy()
+        dofs = (self._neutral if self._dofs is None else self._dofs).copy()
+        rows = xyz.tolist()
+        hint_rows = hints.tolist() if hints is not None else None
 
-        R, pelvis = self._solve_root(xyz, hints, dofs, flags)
+        R, pelvis = self._solve_root(rows, hint_rows, dofs, flags)
         self._solve_limbs(xyz, hints, R, pelvis, dofs, flags)
         self._R, self._pelvis = R, pelvis
 
@@ -281,82 +310,86 @@ class PoseStage:
         return dofs.copy(), self.last_flags
 
     def _solve_root(
-        self, xyz: np.ndarray, hints: np.ndarray | None, dofs: np.ndarray, flags: list[str]
+        self, rows: list, hint_rows: list | None, dofs: np.ndarray, flags: list[str]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Fill the root and neck DOFs in ``dofs``; return world_from_body (3, 3) and pelvis (3,)."""
-        cfg, dims = self.config, self.dims
-        torso, head = xyz[_TORSO], xyz[_HEAD]
-        v = head - torso
-        length = math.sqrt(float(v @ v)) if np.all(np.isfinite(v)) else 0.0
-        if length < 1e-6:
-            if self._dofs is None:
-                # Nothing yet: stand neutrally where the blobs are (or at the origin).
-                seen = xyz[np.all(np.isfinite(xyz), axis=1)]
-                if np.all(np.isfinite(torso)):
-                    xy = torso[:2]
-                elif len(seen):
-                    xy = seen[:, :2].mean(axis=0)
-                else:
-                    xy = np.zeros(2)
-                dofs[:] = standing_dofs(dims, xy=(float(xy[0]), float(xy[1])))
-                flags.append("neutral:root")
-                return rotation_matrix(dofs[3:6]), dofs[0:3].copy()
-            flags.append("held:root")
-            return self._R, self._pelvis
+        """Fill the root and neck DOFs in ``dofs``; return world_from_body (3, 3) and pelvis (3,).
 
-        axis = v / length
+        rows : the 6 blob rows as lists of floats; hint_rows : the 4 hint rows or None.
+        """
+        cfg, dims = self.config, self.dims
+        torso, head = rows[_TORSO], rows[_HEAD]
+        v = (head[0] - torso[0], head[1] - torso[1], head[2] - torso[2])
+        length = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        if not (math.isfinite(length) and length > 1e-6):
+            if self._dofs is not None:
+                flags.append("held:root")
+                return self._R, self._pelvis
+            # Nothing yet: stand neutrally where the blobs are (or at the origin).
+            seen = [r for r in rows if _finite(r)]
+            xy = torso[:2] if _finite(torso) else (np.mean(seen, axis=0)[:2] if seen else (0.0, 0.0))
+            dofs[:] = standing_dofs(dims, xy=(float(xy[0]), float(xy[1])))
+            flags.append("neutral:root")
+            return rotation_matrix(dofs[3:6]), dofs[0:3].copy()
+
+        axis = (v[0] / length, v[1] / length, v[2] / length)
         if cfg.neck == "length":
-            pitch, beta = ik.neck_from_length(length, dims, cfg.max_neck_pitch)
+            if self._neck_length is not None and cfg.neck_memory > 0:
+                # Low-pass the distance: near upright the pitch is arccos-sensitive to it.
+                length_s = (cfg.neck_memory * self._neck_length + length) / (cfg.neck_memory + 1.0)
+            else:
+                length_s = length
+            self._neck_length = length_s
+            pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch)
         else:
             pitch = beta = 0.0
 
         cues, weights = [], []
-        lf, rf = xyz[_LEFT_FOOT], xyz[_RIGHT_FOOT]
-        if np.all(np.isfinite(lf)) and np.all(np.isfinite(rf)):
-            fwd = ik.feet_line_forward(lf, rf, axis)
+        lf, rf = rows[_LEFT_FOOT], rows[_RIGHT_FOOT]
+        if _finite(lf) and _finite(rf):
             w = cfg.feet_line_weight
             if cfg.feet_line_soft_m is not None:
-                f = lf - rf
-                span = math.sqrt(max(float(f @ f) - float(f @ axis) ** 2, 0.0))
+                f = (lf[0] - rf[0], lf[1] - rf[1], lf[2] - rf[2])
+                along_axis = f[0] * axis[0] + f[1] * axis[1] + f[2] * axis[2]
+                span = math.sqrt(max(f[0] * f[0] + f[1] * f[1] + f[2] * f[2] - along_axis * along_axis, 0.0))
                 w /= 1.0 + (span / cfg.feet_line_soft_m) ** 2
-            cues.append(fwd)
+            cues.append(ik.feet_line_forward(lf, rf, axis))
             weights.append(w)
-        if hints is not None:
-            for foot, hint in ((lf, hints[2]), (rf, hints[3])):
-                if np.all(np.isfinite(foot)) and np.all(np.isfinite(hint)):
-                    toe = foot - hint
+        if hint_rows is not None:
+            for foot, hint in ((lf, hint_rows[2]), (rf, hint_rows[3])):
+                if _finite(foot) and _finite(hint):
+                    toe = (foot[0] - hint[0], foot[1] - hint[1], foot[2] - hint[2])
                     # A foot pointing along the body axis (toes down in a stride's swing)
                     # says little about the heading: weight by its projection's length.
-                    along_axis = float(toe @ axis)
-                    flat = math.sqrt(max(float(toe @ toe) - along_axis * along_axis, 0.0)) / (0.5 * dims.foot)
+                    along_axis = toe[0] * axis[0] + toe[1] * axis[1] + toe[2] * axis[2]
+                    flat = math.sqrt(max(toe[0] ** 2 + toe[1] ** 2 + toe[2] ** 2 - along_axis**2, 0.0))
                     cues.append(toe)
-                    weights.append(cfg.toe_weight * min(flat, 1.0) ** _TOE_POWER)
+                    weights.append(cfg.toe_weight * min(flat / (0.5 * dims.foot), 1.0) ** _TOE_POWER)
         n_current = len(cues)
         if self._x_prev is not None and cfg.heading_memory > 0:
             cues.append(self._x_prev)
             weights.append(cfg.heading_memory)
-        forward = None
-        if cues:
-            forward = ik.heading_axis(axis, np.array(cues), np.array(weights))
+        forward = ik.heading_axis(axis, cues, weights) if cues else None
         if forward is not None and n_current == 0:
             flags.append("held:heading")
         if forward is None:
-            ref = self._x_prev if self._x_prev is not None else np.array([1.0, 0.0, 0.0])
-            for candidate in (ref, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
-                forward = ik.heading_axis(axis, candidate[None], np.ones(1))
+            ref = self._x_prev if self._x_prev is not None else (1.0, 0.0, 0.0)
+            for candidate in (ref, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
+                forward = ik.heading_axis(axis, [candidate], [1.0])
                 if forward is not None:
                     break
             flags.append("held:heading" if self._x_prev is not None else "neutral:heading")
 
         R = ik.root_frame(axis, forward, beta)
-        pelvis = torso - 0.5 * dims.neck_height * R[:, 2]
+        z = R[:, 2].tolist()
+        half = 0.5 * dims.neck_height
+        pelvis = np.array([torso[0] - half * z[0], torso[1] - half * z[1], torso[2] - half * z[2]])
         rotvec = ik.rotvec_from_matrix(R)
         if self._dofs is not None:
             rotvec = _unwrap_rotvec(rotvec, self._dofs[3:6])
         dofs[0:3] = pelvis
         dofs[3:6] = rotvec
         dofs[_NECK] = pitch
-        self._x_prev = R[:, 0].copy()
+        self._x_prev = tuple(R[:, 0].tolist())
         return R, pelvis
 
     def _solve_limbs(
@@ -370,120 +403,100 @@ class PoseStage:
     ) -> None:
         """Fill the 16 limb DOFs in ``dofs`` (body frame, so R and pelvis matter)."""
         cfg = self.config
-        blob = (xyz[_LIMB_BLOBS] - pelvis) @ R  # (4, 3) body frame: R^T (x - p)
-        blob_ok = np.all(np.isfinite(blob), axis=1)
-        if hints is not None:
-            hint = (hints - pelvis) @ R
-            hint_ok = np.all(np.isfinite(hint), axis=1)
-        else:
-            hint, hint_ok = None, np.zeros(4, dtype=bool)
-        solve = blob_ok | hint_ok
-        if not np.any(solve):
-            self._hold(~solve, flags)
-            return
+        blobs = ((xyz[_LIMB_BLOBS] - pelvis) @ R).tolist()  # body frame: R^T (x - p)
+        hint_rows = ((hints - pelvis) @ R).tolist() if hints is not None else [None] * 4
+        previous = dofs[ik.limb_dofs_index].tolist() if self._dofs is not None else None
+        for i in range(4):
+            blob, hint = blobs[i], hint_rows[i]
+            blob_ok = _finite(blob)
+            hint_ok = hint is not None and _finite(hint)
+            name = ik.LIMB_NAMES[i]
+            if not (blob_ok or hint_ok):
+                flags.append(("held:" if self._limb_ok[i] else "neutral:") + name)
+                continue
+            warm = self._limb_ok[i]
+            lower = self._lower[i]
+            passes = 2 if hint_ok and blob_ok and i >= 2 and cfg.leg_hint_offset_m > 0 else 1
+            for _ in range(passes):
+                if hint_ok:
+                    goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower)
+                else:
+                    goal, along, across, target = blob, self._blob_along[i], self._blob_across[i], self._swivel.angle1
+                limb = ik.solve_limb(
+                    i,
+                    self._root[i],
+                    goal,
+                    self._l1[i],
+                    self._l2[i],
+                    along,
+                    across,
+                    target,
+                    flex_prior=previous[i][3] if warm else 0.0,
+                    phi_offset=self._phi_offset[i] if warm else 0.0,
+                    slope=self._slope[i],
+                    max_iter=cfg.max_iter,
+                    tol=cfg.tol_rad,
+                )
+                lower = limb.lower
+            lat, lon, sw = limb.lat, limb.lon, limb.swivel
+            if previous is not None:
+                lat, lon = _unwrap_lat_lon(lat, lon, previous[i][0], previous[i][1])
+                sw = _unwrap_to(sw, previous[i][2])
+            dofs[ik.limb_dofs_index[i]] = (lat, lon, sw, limb.flex)
+            tip = ik._vadd(limb.end, limb.tip_dir, self._l3[i])
+            self._points[i] = (limb.mid, limb.end, tip)
+            self._lower[i] = limb.lower
+            self._phi_offset[i], self._slope[i] = limb.phi_offset, limb.slope
+            self._limb_ok[i] = True
+            if hint_ok:
+                flags.append(("hint:" if blob_ok else "hint_only:") + name)
+            if limb.clamped:
+                flags.append(f"clamped:{name}")
+            if limb.residual > 1e-6:
+                flags.append(f"unconverged:{name}")
 
-        goal = np.where(blob_ok[:, None], blob, 0.0)
-        along, across = self._blob_along, self._blob_across
-        swivel = self._swivel.angle
-        lower = self._lower
-        # With a leg cuff offset the fused ankle needs the shank direction: the first
-        # pass uses the previous frame's, a second pass the one just solved.
-        passes = 2 if hint is not None and cfg.leg_hint_offset_m > 0 and np.any(hint_ok & ~self._is_arm) else 1
-        for _ in range(passes):
-            if hint is not None and np.any(hint_ok):
-                goal, along, across, swivel = self._hinted_goals(blob, blob_ok, hint, hint_ok, lower)
-            sol = ik.solve_limbs(
-                self._root,
-                goal,
-                self._l1,
-                self._l2,
-                along,
-                across,
-                swivel,
-                flex_prior=np.where(self._limb_ok, dofs[_FLEX], 0.0),
-                phi_offset=np.where(self._limb_ok, self._phi_offset, 0.0),
-                slope=self._slope,
-                max_iter=cfg.max_iter,
-                tol=cfg.tol_rad,
-            )
-            lower = np.where(solve[:, None], sol.lower, self._lower)
-        if hint is not None:
-            for i in np.flatnonzero(hint_ok):
-                flags.append(("hint:" if blob_ok[i] else "hint_only:") + ik.LIMB_NAMES[i])
-        lat, lon, sw = sol.lat, sol.lon, sol.swivel
-        if self._dofs is not None:
-            lat, lon = _unwrap_lat_lon(lat, lon, dofs[_LAT], dofs[_LON])
-            sw = _unwrap_to(sw, dofs[_SWIVEL])
-        for k, values in ((_LAT, lat), (_LON, lon), (_SWIVEL, sw), (_FLEX, sol.flex)):
-            dofs[k] = np.where(solve, values, dofs[k])
-        self._lower = np.where(solve[:, None], sol.lower, self._lower)
-        tip = sol.end + self._l3[:, None] * sol.tip_dir
-        self._points = np.where(solve[:, None], np.stack([sol.mid, sol.end, tip]), self._points)
-        self._phi_offset = np.where(solve, sol.phi_offset, self._phi_offset)
-        self._slope = np.where(solve, sol.slope, self._slope)
-        self._limb_ok |= solve
-        for i in np.flatnonzero(solve & sol.clamped):
-            flags.append(f"clamped:{ik.LIMB_NAMES[i]}")
-        for i in np.flatnonzero(solve & (sol.residual > 1e-6)):
-            flags.append(f"unconverged:{ik.LIMB_NAMES[i]}")
-        self._hold(~solve, flags)
+    def _hinted_goal(self, i: int, blob: list | None, hint: list, lower: tuple):
+        """Goal, along, across and swivel target of limb ``i`` with a hint (body frame).
 
-    def _hinted_goals(
-        self, blob: np.ndarray, blob_ok: np.ndarray, hint: np.ndarray, hint_ok: np.ndarray, lower: np.ndarray
-    ):
-        """Goals (4, 3), along (4,), across (4,) and the swivel target for a frame with hints.
-
-        blob, hint : (4, 3) m body frame (NaN rows where ``blob_ok`` / ``hint_ok`` are
-        False).  lower : (4, 3) unit link-2 directions for the leg cuff offset.
+        blob : the hand/foot blob or None (unseen: the hint alone is the goal).
+        lower : the link-2 direction for the cuff offset (previous frame's or this one's).
         """
         cfg = self.config
-        both = blob_ok & hint_ok
-        only = hint_ok & ~blob_ok
-        # Finite stand-ins where a row is missing, kept apart (no 0/0); discarded below.
-        safe_hint = np.where(hint_ok[:, None], hint, 0.0)
-        safe_blob = np.where(blob_ok[:, None], blob, safe_hint + lower)
-        safe_hint = np.where(hint_ok[:, None], safe_hint, safe_blob - lower)
-        fused, direction = ik.fuse_hints(
-            safe_blob,
-            safe_hint,
-            lower,
-            self._l3,
-            weight=cfg.hint_weight,
-            arm_offset=cfg.arm_hint_offset_m,
-            leg_offset=cfg.leg_hint_offset_m,
-        )
-        offset = np.where(self._is_arm, cfg.arm_hint_offset_m, cfg.leg_hint_offset_m)
-        hint_only_goal = safe_hint + offset[:, None] * lower
-        goal = np.where(both[:, None], fused, np.where(only[:, None], hint_only_goal, safe_blob))
-        along = np.where(hint_ok, self._l2, self._blob_along)  # the goal is the wrist/ankle itself
-        across = np.where(hint_ok, 0.0, self._blob_across)
-        swivel = self._swivel.angle
-        if cfg.hint_swivel_weight > 0 and np.any(both):
-            swivel = self._hinted_swivel(goal, direction, both)
-        return goal, along, across, swivel
+        offset = cfg.arm_hint_offset_m if i < 2 else cfg.leg_hint_offset_m
+        if blob is None:
+            return ik._vadd(hint, lower, offset), self._l2[i], 0.0, self._swivel.angle1
+        goal, direction = ik.fuse_hint(i, blob, hint, lower, self._l3[i], weight=cfg.hint_weight, offset=offset)
+        target = self._swivel.angle1
+        if cfg.hint_swivel_weight > 0:
+            target = self._hinted_swivel(i, goal, direction)
+        return goal, self._l2[i], 0.0, target
 
-    def _hold(self, held: np.ndarray, flags: list[str]) -> None:
-        for i in np.flatnonzero(held):
-            flags.append(("held:" if self._limb_ok[i] else "neutral:") + ik.LIMB_NAMES[i])
-
-    def _hinted_swivel(self, goal: np.ndarray, direction: np.ndarray, mask: np.ndarray):
-        """A swivel target pulled towards the swivel the hints measure (``mask`` limbs).
+    def _hinted_swivel(self, i: int, goal: tuple, direction: tuple):
+        """A swivel target pulled towards the swivel the hint measures.
 
         Arms: the hint's forearm direction u puts the elbow at ``wrist - forearm · u``.
         Legs: the foot direction t lies in the leg plane on the knee's side, so the knee's
         offset from the hip → ankle line is along t made perpendicular to it.
         """
-        elbow = goal - self._l2[:, None] * direction
-        offset = np.where(self._is_arm[:, None], elbow - self._root, direction)
-        weight = np.where(mask, self.config.hint_swivel_weight, 0.0)
-        model = self._swivel.angle
+        if i < 2:
+            elbow = ik._vadd(goal, direction, -self._l2[i])
+            offset = ik._vadd(elbow, self._root[i], -1.0)
+        else:
+            offset = direction
+        weight = self.config.hint_swivel_weight
+        model = self._swivel.angle1
 
-        def target(d: np.ndarray, basis: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-            base = model(d, basis)
-            measured = ik.swivel_angle(d, np.broadcast_to(offset, d.shape), basis)
-            return base + weight * ik.wrap(measured - base)
+        def target(limb: int, d: tuple, e0: tuple, e90: tuple) -> float:
+            base = model(limb, d, e0, e90)
+            measured = math.atan2(ik._vdot(offset, e90), ik._vdot(offset, e0))
+            return base + weight * ik._wrap1(measured - base)
 
         return target
+
+
+def _finite(row) -> bool:
+    """All three coordinates finite (rows are lists of floats)."""
+    return math.isfinite(row[0]) and math.isfinite(row[1]) and math.isfinite(row[2])
 
 
 def solve_sequence(

@@ -1,0 +1,364 @@
+"""Tests of the pose stage (blobmocap.stages.pose, METHOD.md §5).
+
+Ground truth: poses of the model (``model.forward_kinematics``) turned into blobs by
+``body.blobs.blob_centres``, the IK asked to give them back. Tolerances: 1 mm for the
+recovered joints (observed ~1e-9 m), 1e-9 for held values.
+
+"Plausible" poses (:func:`plausible_pose`) are those the blobs determine: swivels equal to
+the swivel model's; legs mirror images of each other (eq. 6's feet line is then exactly
+perpendicular to the heading) and not crossed; arms at least 35° from the swivel chart's
+pole (±(-1, 0, -1)/√2, where a constant swivel has a second solution); knees outside the
+band (γ, 2γ) in which a foot blob has two solutions (ik.solve_limb).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from blobmocap.body import ik
+from blobmocap.body.blobs import blob_centres
+from blobmocap.body.model import BodyDims, forward_kinematics, rotation_matrix, standing_dofs
+from blobmocap.conventions import BLOB_INDEX, DOFS, JOINT_INDEX, LIMB_JOINTS
+from blobmocap.stages.pose import PoseConfig, PoseStage, solve_sequence
+from blobmocap.types import Blobs3D, Pose
+
+DIMS = BodyDims.from_height(1.70)
+SWIVEL = ik.SwivelModel.constant_angles(arm=0.3, leg=0.2)
+CONFIG = PoseConfig(swivel=SWIVEL)
+IDX = ik.limb_dofs_index
+GAMMA = math.atan2(0.5 * DIMS.foot, DIMS.shank)
+ARM_POLE = np.array([-1.0, 0.0, -1.0]) / math.sqrt(2.0)
+HINT_JOINTS = [JOINT_INDEX[n] for n in ("left_wrist", "right_wrist", "left_ankle", "right_ankle")]
+MIDS = [JOINT_INDEX[n] for n in ("left_elbow", "right_elbow", "left_knee", "right_knee")]
+
+
+def plausible_pose(rng: np.random.Generator, *, heading: float | None = None) -> np.ndarray:
+    """A random (23,) pose the blobs determine (see the module docstring)."""
+    while True:
+        q = standing_dofs(DIMS, xy=tuple(rng.uniform(-1.0, 1.0, 2)),
+                          heading=rng.uniform(-math.pi, math.pi) if heading is None else heading)
+        q[3:5] += rng.normal(0.0, 0.12, 2)  # lean
+        q[DOFS.index("neck_pitch")] = rng.uniform(0.0, 0.45)
+        for limb, side in ((0, 1.0), (1, -1.0)):
+            q[IDX[limb, 0]] = rng.uniform(-1.3, 1.2)
+            q[IDX[limb, 1]] = side * rng.uniform(-0.4, 2.6)
+            q[IDX[limb, 3]] = rng.uniform(0.1, 2.3)
+        bent = rng.random() < 0.6
+        flex = rng.uniform(0.7, 1.6) if bent else rng.uniform(0.0, 0.25)
+        lat, lon = -math.pi / 2 + rng.uniform(0.0, 0.7), rng.uniform(-0.2, 1.0)
+        q[IDX[2]] = (lat, lon, 0.0, flex)
+        q[IDX[3]] = (lat, -lon, 0.0, flex)
+        q[IDX[:, 2]] = SWIVEL.constant
+        arm_d = np.stack([ik._direction(q[IDX[i, 0]], q[IDX[i, 1]]) for i in (0, 1)])
+        if np.max(np.abs(arm_d @ ARM_POLE)) > math.cos(math.radians(35.0)):
+            continue
+        J = forward_kinematics(q, DIMS)
+        R = rotation_matrix(q[3:6])
+        feet = blob_centres(J)[[BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]]]
+        if (R.T @ (feet[0] - feet[1]))[1] > 0.05:  # left foot clearly on the left
+            return q
+
+
+def blobs3d(xyz: np.ndarray, frame: int = 0) -> Blobs3D:
+    return Blobs3D(frame, frame * 33_333, xyz, np.full(6, 4), np.zeros(6, dtype=bool))
+
+
+def test_random_plausible_poses_come_back_within_1mm() -> None:
+    rng = np.random.default_rng(20)
+    worst = 0.0
+    for k in range(150):
+        q = plausible_pose(rng)
+        J = forward_kinematics(q, DIMS)
+        stage = PoseStage().open(DIMS, CONFIG)
+        pose = stage.process(blobs3d(blob_centres(J), k))
+        assert isinstance(pose, Pose) and pose.frame == k and pose.t_us == k * 33_333
+        worst = max(worst, float(np.abs(pose.joints - J).max()))
+        np.testing.assert_allclose(pose.joints, forward_kinematics(pose.dofs, DIMS), atol=1e-9)
+        assert not [f for f in pose.flags if not f.startswith("neutral:heading")]
+    assert worst < 1e-3
+
+
+def test_exact_hints_give_exact_joints_whatever_the_swivel() -> None:
+    """With exact wrist/ankle hints the ends are exact; with hint_swivel_weight = 1 the
+    elbows/knees too, even where the swivel model is wrong (random arm swivels)."""
+    rng = np.random.default_rng(21)
+    cfg = PoseConfig(swivel=SWIVEL, hint_swivel_weight=1.0, hint_weight=0.3)
+    for _ in range(60):
+        q = plausible_pose(rng)
+        q[IDX[:2, 2]] = rng.uniform(-1.5, 1.5, 2)
+        J = forward_kinematics(q, DIMS)
+        pose = PoseStage().open(DIMS, cfg).process(blobs3d(blob_centres(J)), J[HINT_JOINTS])
+        np.testing.assert_allclose(pose.joints, J, atol=1e-9)
+        assert {"hint:left_arm", "hint:right_arm", "hint:left_leg", "hint:right_leg"} <= set(pose.flags)
+        # Without the measured swivel the ends stay exact but the elbows follow the model.
+        plain = PoseStage().open(DIMS, CONFIG).process(blobs3d(blob_centres(J)), J[HINT_JOINTS])
+        np.testing.assert_allclose(plain.joints[HINT_JOINTS], J[HINT_JOINTS], atol=1e-9)
+
+
+def test_cuff_offset_hints_converge_over_frames() -> None:
+    """Hints 3 cm (arms) / 5 cm (legs) up the forearm/shank: the arm is exact at once,
+    the leg's correction uses the shank direction and is exact after a few frames."""
+    rng = np.random.default_rng(22)
+    q = plausible_pose(rng)
+    J = forward_kinematics(q, DIMS)
+    hints = J[HINT_JOINTS].copy()
+    for k, (c, mid) in enumerate(zip((0.03, 0.03, 0.05, 0.05), MIDS, strict=True)):
+        up = J[mid] - J[HINT_JOINTS[k]]
+        hints[k] += c * up / np.linalg.norm(up)
+    stage = PoseStage().open(DIMS, PoseConfig(swivel=SWIVEL, arm_hint_offset_m=0.03, leg_hint_offset_m=0.05))
+    first = stage.process(blobs3d(blob_centres(J)), hints)
+    np.testing.assert_allclose(first.joints[HINT_JOINTS[:2]], J[HINT_JOINTS[:2]], atol=1e-9)
+    for _ in range(8):
+        last = stage.process(blobs3d(blob_centres(J)), hints)
+    np.testing.assert_allclose(last.joints, J, atol=1e-6)
+
+
+def test_unreachable_goal_is_clamped_without_nan() -> None:
+    rng = np.random.default_rng(23)
+    q = plausible_pose(rng)
+    J = forward_kinematics(q, DIMS)
+    xyz = blob_centres(J)
+    R = rotation_matrix(q[3:6])
+    xyz[BLOB_INDEX["left_hand"]] = J[JOINT_INDEX["left_shoulder"]] + R @ np.array([0.2, 3.0, 0.5])
+    pose = PoseStage().open(DIMS, CONFIG).process(blobs3d(xyz))
+    assert "clamped:left_arm" in pose.flags
+    assert np.all(np.isfinite(pose.dofs)) and np.all(np.isfinite(pose.joints))
+    shoulder, hand = pose.joints[JOINT_INDEX["left_shoulder"]], pose.joints[JOINT_INDEX["left_hand_tip"]]
+    blob = 0.5 * (pose.joints[JOINT_INDEX["left_wrist"]] + hand)
+    reach = DIMS.upper_arm + DIMS.forearm + 0.5 * DIMS.hand
+    assert np.linalg.norm(blob - shoulder) == pytest.approx(reach, abs=1e-9)  # on the shell
+    direction = (xyz[BLOB_INDEX["left_hand"]] - shoulder) / np.linalg.norm(xyz[BLOB_INDEX["left_hand"]] - shoulder)
+    np.testing.assert_allclose((blob - shoulder) / reach, direction, atol=1e-9)  # towards the goal
+    # The other limbs are unaffected.
+    others = [JOINT_INDEX[n] for n in LIMB_JOINTS if not n.startswith("left_") or "hip" in n or "knee" in n or "ankle" in n]
+    np.testing.assert_allclose(pose.joints[others], J[others], atol=1e-6)
+
+
+def test_nan_goal_holds_the_previous_limb_with_a_flag() -> None:
+    rng = np.random.default_rng(24)
+    q0 = plausible_pose(rng)
+    stage = PoseStage().open(DIMS, CONFIG)
+    first = stage.process(blobs3d(blob_centres(forward_kinematics(q0, DIMS))))
+    q1 = q0.copy()
+    q1[0:3] += (0.05, -0.02, 0.0)
+    q1[IDX[1, 0]] += 0.2
+    q1[IDX[2, 3]] = min(q0[IDX[2, 3]] + 0.1, 1.6)
+    xyz = blob_centres(forward_kinematics(q1, DIMS))
+    xyz[BLOB_INDEX["right_hand"]] = np.nan
+    xyz[BLOB_INDEX["left_foot"], 1] = np.nan
+    second = stage.process(blobs3d(xyz, 1))
+    assert "held:right_arm" in second.flags and "held:left_leg" in second.flags
+    for limb in (1, 2):  # held: the previous frame's limb DOFs, exactly
+        np.testing.assert_array_equal(second.dofs[IDX[limb]], first.dofs[IDX[limb]])
+    np.testing.assert_allclose(second.dofs[IDX[0]], q1[IDX[0]], atol=1e-6)  # the others move on
+    np.testing.assert_allclose(second.dofs[0:3], q1[0:3], atol=1e-9)
+    np.testing.assert_allclose(second.joints, forward_kinematics(second.dofs, DIMS), atol=1e-9)
+    # A hint alone (blob unseen) is used as the goal.
+    hints = np.full((4, 3), np.nan)
+    hints[1] = forward_kinematics(q1, DIMS)[HINT_JOINTS[1]]
+    third = stage.process(blobs3d(xyz, 2), hints)
+    assert "hint_only:right_arm" in third.flags
+    np.testing.assert_allclose(third.joints[HINT_JOINTS[1]], hints[1], atol=1e-9)
+
+
+def test_unknown_torso_or_head_holds_the_root() -> None:
+    rng = np.random.default_rng(25)
+    q = plausible_pose(rng)
+    xyz = blob_centres(forward_kinematics(q, DIMS))
+    stage = PoseStage().open(DIMS, CONFIG)
+    first = stage.process(blobs3d(xyz))
+    moved = xyz.copy()
+    moved[2:] += 0.03
+    moved[BLOB_INDEX["head"]] = np.nan
+    second = stage.process(blobs3d(moved, 1))
+    assert "held:root" in second.flags
+    np.testing.assert_array_equal(second.dofs[0:6], first.dofs[0:6])
+    np.testing.assert_array_equal(second.dofs[DOFS.index("neck_pitch")], first.dofs[DOFS.index("neck_pitch")])
+    assert np.all(np.isfinite(second.dofs))
+
+
+@pytest.mark.parametrize("missing", ["all", "torso"])
+def test_nothing_known_at_the_start_gives_a_neutral_pose(missing: str) -> None:
+    xyz = np.full((6, 3), np.nan)
+    if missing == "torso":
+        xyz[BLOB_INDEX["left_foot"]] = (0.4, 0.2, 0.05)
+        xyz[BLOB_INDEX["right_foot"]] = (0.4, 0.0, 0.05)
+    pose = PoseStage().open(DIMS, CONFIG).process(blobs3d(xyz))
+    assert "neutral:root" in pose.flags
+    assert np.all(np.isfinite(pose.dofs)) and np.all(np.isfinite(pose.joints))
+    if missing == "all":
+        assert {f"neutral:{n}" for n in ik.LIMB_NAMES} <= set(pose.flags)
+        np.testing.assert_allclose(pose.dofs, standing_dofs(DIMS), atol=1e-12)
+    else:
+        np.testing.assert_allclose(pose.dofs[0:2], (0.4, 0.1), atol=1e-12)
+
+
+def smooth_sequence(n: int = 240) -> np.ndarray:
+    """(n, 23) a continuous motion: turning on the spot through ±π, arms waving, legs
+    swinging through straight down (the lat/lon chart's pole), knees bending."""
+    t = np.linspace(0.0, 8.0, n)
+    q = np.tile(standing_dofs(DIMS), (n, 1))
+    q[:, 0] = 0.3 * np.sin(0.5 * t)
+    q[:, 5] = 2.5 + 0.9 * t  # heading passes +π and keeps going
+    q[:, 4] = 0.1 * np.sin(1.3 * t)
+    q[:, DOFS.index("neck_pitch")] = 0.2 + 0.15 * np.sin(t)
+    q[:, IDX[0, 0]] = -0.6 + 0.8 * np.sin(2.0 * t)
+    q[:, IDX[0, 1]] = 1.2 + 0.5 * np.cos(1.5 * t)
+    q[:, IDX[1, 0]] = -0.9 + 0.5 * np.cos(2.0 * t)
+    q[:, IDX[1, 1]] = -1.3 + 0.4 * np.sin(1.1 * t)
+    q[:, IDX[:2, 3]] = (1.0 + 0.6 * np.sin(3.0 * t))[:, None]
+    swing = 0.45 * np.sin(2.5 * t)  # forward/backward through straight down
+    for limb in (2, 3):
+        d = np.stack([np.sin(swing), np.full(n, 0.0), -np.cos(swing)], axis=-1)
+        d[:, 1] = 0.03 if limb == 2 else -0.03
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        q[:, IDX[limb, 0]] = np.arcsin(d[:, 2])
+        q[:, IDX[limb, 1]] = np.arctan2(d[:, 1], d[:, 0])
+        q[:, IDX[limb, 3]] = 1.0 + 0.4 * np.sin(2.5 * t + 1.0)
+    q[:, IDX[:, 2]] = SWIVEL.constant
+    return q
+
+
+def check_root_rotation(dofs: np.ndarray, truth: np.ndarray, tol: float = 1e-6) -> None:
+    """The root rotation follows the truth, and its rotation vector is unwrapped: it passes
+    the angle π without a jump; it restarts only past 3π/2 (to the equivalent angle
+    below π/2; near 2π ≡ 0 a rotation vector cannot stay continuous through whole turns
+    about a tilting axis)."""
+    R, R_true = rotation_matrix(dofs[:, 3:6]), rotation_matrix(truth[:, 3:6])
+    assert np.linalg.norm(R - R_true, axis=(1, 2)).max() < tol * 3
+    angle = np.linalg.norm(dofs[:, 3:6], axis=1)
+    step = np.linalg.norm(np.diff(dofs[:, 3:6], axis=0), axis=1)
+    restart = (np.maximum(angle[1:], angle[:-1]) > 1.4 * math.pi) & (np.minimum(angle[1:], angle[:-1]) < 0.6 * math.pi)
+    assert np.all(step[~restart] < 0.15)
+    crossing = ((angle[1:] - math.pi) * (angle[:-1] - math.pi) < 0) & ~restart
+    assert crossing.any()
+
+
+def test_smooth_sequence_gives_continuous_dofs() -> None:
+    q = smooth_sequence()
+    J = forward_kinematics(q, DIMS)
+    # No heading or neck memory: each frame is then exact (memory lags a turn).
+    exact = PoseConfig(swivel=SWIVEL, heading_memory=0.0, neck_memory=0.0)
+    dofs, joints = solve_sequence(blob_centres(J), None, DIMS, exact)
+    assert dofs.shape == (len(q), 23) and joints.shape == J.shape
+    np.testing.assert_allclose(joints, J, atol=1e-3)
+    jumps = np.abs(np.diff(dofs, axis=0))
+    # The truth moves < 0.12 rad (or m) per frame; the unwrapped DOFs as little: no 2π
+    # wraps of longitude or swivel, no twin (lat, lon) ≡ (π - lat, lon + π) flips.
+    # Longitude itself is exempt within 10° of the lat/lon pole (a leg swinging 3 cm beside
+    # straight down turns its longitude by ~1 rad per frame there: fast but continuous, a
+    # property of the conventions.DOFS chart, not of the IK).
+    lat = dofs[:, IDX[:, 0]]
+    pole = np.abs(np.cos(lat)) < math.sin(math.radians(10.0))
+    near_pole = pole[1:] | pole[:-1]
+    assert near_pole.any()  # the sequence does pass the pole
+    jumps[:, IDX[:, 1]] = np.where(near_pole, 0.0, jumps[:, IDX[:, 1]])
+    assert jumps[:, 6:].max() < 0.15, DOFS[6 + int(np.argmax(jumps[:, 6:].max(axis=0)))]
+    assert jumps[:, :3].max() < 0.05
+    check_root_rotation(dofs, q)
+    elbows = joints[:, MIDS]
+    assert np.linalg.norm(np.diff(elbows, axis=0), axis=-1).max() < 0.08  # no elbow/knee flips
+    # The default config (heading memory) lags the turn a little, smoothly.
+    lagged, _ = solve_sequence(blob_centres(J), None, DIMS, CONFIG)
+    check_root_rotation(lagged, q, tol=0.15)
+    # With 5 mm blob noise: no flips either. (Near full extension the flexion is very
+    # sensitive to the goal's distance, so the elbow may move several cm in a frame; a
+    # flip would swing it to the other side of the shoulder → hand line.)
+    rng = np.random.default_rng(26)
+    noisy, nj = solve_sequence(blob_centres(J) + rng.normal(0.0, 0.005, (len(q), 6, 3)), None, DIMS, CONFIG)
+    assert np.all(np.isfinite(noisy))
+    assert np.abs(np.diff(noisy[:, IDX[:, 2]], axis=0)).max() < 0.15  # swivel continuous
+    roots = nj[:, [JOINT_INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")]]
+    ends = nj[:, HINT_JOINTS]
+    d = (ends - roots) / np.linalg.norm(ends - roots, axis=-1, keepdims=True)
+    off = nj[:, MIDS] - roots
+    off -= (off * d).sum(-1, keepdims=True) * d
+    r = np.linalg.norm(off, axis=-1)
+    bent = (r[1:] > 0.03) & (r[:-1] > 0.03)
+    assert np.all((off[1:] * off[:-1]).sum(-1)[bent] > 0)
+
+
+def test_heading_from_eq6_picks_the_correct_side() -> None:
+    """Facing +y (pan π/2) with the feet side by side: the stage's heading is +y, not -y;
+    swapping the two foot blobs (left foot on the right) turns it around."""
+    rng = np.random.default_rng(27)
+    q = plausible_pose(rng, heading=math.pi / 2)
+    q[3:5] = 0.0
+    xyz = blob_centres(forward_kinematics(q, DIMS))
+    pose = PoseStage().open(DIMS, CONFIG).process(blobs3d(xyz))
+    x_axis = rotation_matrix(pose.dofs[3:6])[:, 0]
+    np.testing.assert_allclose(x_axis, (0.0, 1.0, 0.0), atol=1e-9)
+    swapped = xyz.copy()
+    swapped[[BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]]] = xyz[[BLOB_INDEX["right_foot"], BLOB_INDEX["left_foot"]]]
+    turned = PoseStage().open(DIMS, CONFIG).process(blobs3d(swapped))
+    x_turned = rotation_matrix(turned.dofs[3:6])[:, 0]
+    assert math.atan2(x_turned[1], x_turned[0]) == pytest.approx(-math.pi / 2, abs=1e-9)
+
+
+def test_toe_hints_steer_the_heading_when_the_feet_line_misleads() -> None:
+    """Mid-stride the feet line runs along the heading; with ankle hints the feet's own
+    directions give it back."""
+    q = standing_dofs(DIMS, heading=0.4)
+    for limb, swing in ((2, 0.35), (3, -0.35)):  # left leg forward, right leg back
+        q[IDX[limb]] = (-math.pi / 2 + abs(swing), 0.0 if swing > 0 else math.pi, 0.2, 0.3)
+    J = forward_kinematics(q, DIMS)
+    cfg = PoseConfig(swivel=SWIVEL, heading_memory=0.0)
+    plain = PoseStage().open(DIMS, cfg).process(blobs3d(blob_centres(J)))
+    hinted = PoseStage().open(DIMS, cfg).process(blobs3d(blob_centres(J)), J[HINT_JOINTS])
+    pan = lambda p: math.atan2(*rotation_matrix(p.dofs[3:6])[[1, 0], 0])  # noqa: E731
+    assert abs(ik.wrap(pan(plain) - 0.4)) > 0.3
+    assert abs(ik.wrap(pan(hinted) - 0.4)) < 0.05
+
+
+def test_solve_sequence_equals_the_stage_and_checks_shapes() -> None:
+    q = smooth_sequence(30)
+    xyz = blob_centres(forward_kinematics(q, DIMS))
+    dofs, joints = solve_sequence(xyz, None, DIMS, CONFIG)
+    stage = PoseStage().open(DIMS, CONFIG)
+    for k in range(30):
+        pose = stage.process(blobs3d(xyz[k], k))
+        np.testing.assert_array_equal(pose.dofs, dofs[k])
+        np.testing.assert_allclose(pose.joints, joints[k], atol=1e-12)
+    stage.close()
+    with pytest.raises(ValueError, match="xyz"):
+        solve_sequence(xyz[:, :5], None, DIMS, CONFIG)
+    with pytest.raises(ValueError, match="hints"):
+        solve_sequence(xyz, np.zeros((30, 3, 3)), DIMS, CONFIG)
+
+
+def test_open_and_config_validation() -> None:
+    stage = PoseStage().open(None, PoseConfig(height_m=1.8))
+    assert stage.dims == BodyDims.from_height(1.8)
+    with pytest.raises(ValueError, match="height_m"):
+        PoseStage().open(None, PoseConfig())
+    with pytest.raises(ValueError, match="open"):
+        PoseStage().process(blobs3d(np.zeros((6, 3))))
+    with pytest.raises(ValueError, match="xyz"):
+        stage.solve(np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="hints"):
+        stage.solve(np.zeros((6, 3)), np.zeros((2, 3)))
+    for bad in (dict(neck="tilt"), dict(hint_weight=1.5), dict(heading_memory=-1.0), dict(swivel="best"),
+                dict(max_iter=-1), dict(feet_line_soft_m=0.0), dict(height_m=-1.0)):
+        with pytest.raises(ValueError):
+            PoseConfig(**bad)
+    assert PoseConfig().swivel_model().kind in ("pole", "constant")
+    assert PoseConfig(swivel="zero").swivel_model().kind == "constant"
+
+
+def test_real_clip_with_exact_hints(shared_data) -> None:
+    """A real walk (Bandai, retargeted at 1.70 m): blobs and hints from its joints; the
+    rigid-torso model cannot follow the spine, but the limb joints stay within a few cm."""
+    from blobmocap.body.retarget import load_motion
+
+    motion = load_motion(shared_data / "bandai_namco_motion" / "dataset-2" / "dataset-2_walk_normal_001.bvh",
+                         height_m=1.70).window(1.0, 2.0)
+    J = motion.joints
+    dims = BodyDims.from_joints(J)
+    _, fitted = solve_sequence(blob_centres(J), J[:, HINT_JOINTS], dims, PoseConfig())
+    idx = [JOINT_INDEX[n] for n in LIMB_JOINTS]
+    err = np.linalg.norm(fitted[:, idx] - J[:, idx], axis=-1)
+    assert err.mean() < 0.03  # 1.2 cm observed (bench/characteristic_angle.py)
+    np.testing.assert_allclose(fitted[:, HINT_JOINTS[:2]], J[:, HINT_JOINTS[:2]], atol=0.03)
