@@ -362,3 +362,25 @@ def test_real_clip_with_exact_hints(shared_data) -> None:
     err = np.linalg.norm(fitted[:, idx] - J[:, idx], axis=-1)
     assert err.mean() < 0.03  # 1.2 cm observed (bench/characteristic_angle.py)
     np.testing.assert_allclose(fitted[:, HINT_JOINTS[:2]], J[:, HINT_JOINTS[:2]], atol=0.03)
+
+
+def test_torso_blob_depth_is_estimated_from_the_data() -> None:
+    """A torso blob higher than the pelvis-neck midpoint (a shirt's centroid) still gives
+    the right pelvis once the stage has seen the subject upright for a while."""
+    from blobmocap.body.model import forward_kinematics, standing_dofs  # noqa: PLC0415
+    from blobmocap.conventions import JOINT_INDEX  # noqa: PLC0415
+
+    dofs = standing_dofs(DIMS)
+    J = forward_kinematics(dofs, DIMS)
+    xyz = blob_centres(J)
+    pelvis, neck = J[JOINT_INDEX["pelvis"]], J[JOINT_INDEX["neck"]]
+    xyz[0] = pelvis + 0.7 * (neck - pelvis)  # 70 % of the way up, not 50 %
+    cfg = PoseConfig(swivel=SWIVEL, estimate_torso_blob=True)
+    stage = PoseStage().open(DIMS, cfg)
+    for _ in range(30):
+        pose = stage.process(blobs3d(xyz))
+    np.testing.assert_allclose(pose.joints[JOINT_INDEX["pelvis"]], pelvis, atol=0.005)
+    plain = PoseStage().open(DIMS, PoseConfig(swivel=SWIVEL))
+    for _ in range(30):
+        off = plain.process(blobs3d(xyz))
+    assert np.linalg.norm(off.joints[JOINT_INDEX["pelvis"]] - pelvis) > 0.05

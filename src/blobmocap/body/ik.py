@@ -869,7 +869,9 @@ def fuse_hint(
 
 
 # ---------------------------------------------------------------------- body and root
-def neck_from_length(length: float, dims: BodyDims, max_pitch: float = math.pi / 2) -> tuple[float, float]:
+def neck_from_length(
+    length: float, dims: BodyDims, max_pitch: float = math.pi / 2, below_neck: float | None = None
+) -> tuple[float, float]:
     """Neck pitch and trunk lean from the torso-blob → head-blob distance.
 
     length : m, ``|head blob - torso blob|``.
@@ -878,11 +880,15 @@ def neck_from_length(length: float, dims: BodyDims, max_pitch: float = math.pi /
     taken as forward, p >= 0: the length cannot tell a nod from looking up), and
     beta = ``atan2(hc sin p, nh/2 + hc cos p)`` is its angle from the body axis.
     Lengths at or above the upright ``nh/2 + hc`` give p = 0.
+    below_neck : m, how far below the neck base the torso blob lies on the body axis
+        (default nh/2, the pelvis-neck midpoint; the pose stage estimates it from the data,
+        since the visible shirt's centroid depends on the clothes).
     """
     nh, hc = dims.neck_height, dims.head_center
-    cos_p = (length * length - 0.25 * nh * nh - hc * hc) / (nh * hc)
+    b = 0.5 * nh if below_neck is None else below_neck
+    cos_p = (length * length - b * b - hc * hc) / (2.0 * b * hc)
     pitch = min(math.acos(min(max(cos_p, -1.0), 1.0)), max_pitch)
-    beta = math.atan2(hc * math.sin(pitch), 0.5 * nh + hc * math.cos(pitch))
+    beta = math.atan2(hc * math.sin(pitch), b + hc * math.cos(pitch))
     return pitch, beta
 
 

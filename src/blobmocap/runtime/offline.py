@@ -132,7 +132,8 @@ class FramePipeline:
         self.fuse_labels = Fuse3D().open(list(rig))  # torso and head, as each view labels them
         self.fuse_blobs = Fuse3D().open(list(rig))
         self.fuse_cuffs = Fuse3D().open(list(rig))
-        self.pose = PoseStage().open(dims, PoseConfig())
+        # the torso blob is the visible shirt's centroid: let the stage find where it sits
+        self.pose = PoseStage().open(dims, PoseConfig(estimate_torso_blob=True))
         self.prev: Blobs3D | None = None
         self.prev2: Blobs3D | None = None
         return self

@@ -10,7 +10,9 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    down-weighted when the feet are far apart, as in a stride, where the feet line runs
    *along* the heading: ``feet_line_soft_m``), each foot's ``foot blob - ankle hint``
    direction (feet point forward, ``toe_weight``) and the previous frame's heading
-   (``heading_memory``, a low-pass). Pelvis = torso blob - neck_height/2 along the axis.
+   (``heading_memory``, a low-pass). Pelvis = torso blob - (neck_height - below) along the
+   axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
+   (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
 2. *Goals*. Without hints a limb reaches for its blob, which is rigid with link 2 (the
    hand blob half a hand beyond the wrist on the forearm's axis; the foot blob half a foot
    off the ankle at a right angle to the shank), solved exactly by
@@ -124,6 +126,9 @@ class PoseConfig:
     arm_hint_offset_m: float = 0.0
     leg_hint_offset_m: float = 0.0
     max_iter: int = 8
+    estimate_torso_blob: bool = False  # on in the offline runner: image blobs are shirt centroids
+    torso_calib_frames: int = 300
+    torso_min_frames: int = 15
     tol_rad: float = 1e-7
 
     def __post_init__(self) -> None:
@@ -222,6 +227,8 @@ class PoseStage:
         self._points = list(self._neutral_points) if self.dims is not None else [((0.0,) * 3,) * 3] * 4
         self._R = np.eye(3)  # previous world_from_body
         self._pelvis = np.zeros(3)  # previous pelvis, m world
+        self._lengths: list[float] = []  # head-torso blob distances for _torso_below_neck
+        self._below: float | None = None
         self.last_flags: tuple[str, ...] = ()
 
     # -- stage contract ---------------------------------------------------------
@@ -332,6 +339,7 @@ class PoseStage:
             return rotation_matrix(dofs[3:6]), dofs[0:3].copy()
 
         axis = (v[0] / length, v[1] / length, v[2] / length)
+        below = self._torso_below_neck(length)
         if cfg.neck == "length":
             if self._neck_length is not None and cfg.neck_memory > 0:
                 # Low-pass the distance: near upright the pitch is arccos-sensitive to it.
@@ -339,7 +347,7 @@ class PoseStage:
             else:
                 length_s = length
             self._neck_length = length_s
-            pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch)
+            pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch, below)
         else:
             pitch = beta = 0.0
 
@@ -381,8 +389,8 @@ class PoseStage:
 
         R = ik.root_frame(axis, forward, beta)
         z = R[:, 2].tolist()
-        half = 0.5 * dims.neck_height
-        pelvis = np.array([torso[0] - half * z[0], torso[1] - half * z[1], torso[2] - half * z[2]])
+        up = dims.neck_height - below  # pelvis → torso blob along the body axis
+        pelvis = np.array([torso[0] - up * z[0], torso[1] - up * z[1], torso[2] - up * z[2]])
         rotvec = ik.rotvec_from_matrix(R)
         if self._dofs is not None:
             rotvec = _unwrap_rotvec(rotvec, self._dofs[3:6])
@@ -391,6 +399,29 @@ class PoseStage:
         dofs[_NECK] = pitch
         self._x_prev = tuple(R[:, 0].tolist())
         return R, pelvis
+
+    def _torso_below_neck(self, length: float) -> float:
+        """How far below the neck base the torso blob sits (m), estimated from the data.
+
+        The torso blob is the centroid of the visible shirt, not the pelvis-neck midpoint:
+        where it lies depends on the clothes (how far the trousers come up, the sleeves).
+        When the subject is upright, |head - torso blob| = head_center + below; nodding
+        only shortens it. So the upright distance is a high percentile (the 90th) of the
+        distances seen so far (the first ``torso_calib_frames`` frames with both blobs),
+        and ``below`` follows, blended from nh/2 over the first ``torso_min_frames``.
+        """
+        cfg, dims = self.config, self.dims
+        nh = dims.neck_height
+        if not cfg.estimate_torso_blob:
+            return 0.5 * nh
+        if len(self._lengths) < cfg.torso_calib_frames:
+            self._lengths.append(length)
+            # Blend in the estimate as evidence accumulates, so that it never jumps.
+            upright = float(np.percentile(self._lengths, 90))
+            estimate = min(max(upright - dims.head_center, 0.15 * nh), 0.85 * nh)
+            w = min(len(self._lengths) / cfg.torso_min_frames, 1.0)
+            self._below = (1.0 - w) * 0.5 * nh + w * estimate
+        return self._below
 
     def _solve_limbs(
         self,
