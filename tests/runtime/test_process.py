@@ -65,8 +65,11 @@ def one_line_error(p: subprocess.CompletedProcess, *needles: str) -> None:
 def test_outputs_have_the_documented_columns(processed: Path) -> None:
     out = processed / "output"
     cols, b3 = read_csv(out / "blobs3d.csv")
-    assert cols == ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS]]
+    assert cols == ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS], *[f"{b}_viewmask" for b in BLOBS]]
     assert b3.shape[0] == N
+    views, masks = b3[:, 20:26].astype(int), b3[:, 26:32].astype(int)
+    popcount = np.vectorize(lambda m: bin(m).count("1"))(masks)
+    np.testing.assert_array_equal(popcount, views)  # the mask names the views counted
     cols, j = read_csv(out / "joints3d.csv")
     assert cols == ["frame", "time_s", *xyz_columns(JOINTS)]
     cols, p = read_csv(out / "pose.csv")

@@ -7,6 +7,9 @@ frame is processed, none dropped.
     videos ─► Track2D (one per camera) ─► Associate ─► Fuse3D (blobs) ─┐
                                                   └─► Fuse3D (cuffs) ─┴► PoseStage
 
+blobs3d.csv records per blob the number of rays used (``<blob>_views``) and which
+cameras gave them (``<blob>_viewmask``: bit c set for camera c of calibration.toml).
+
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
 killed run keeps what it finished; motion.c3d and summary.json are written at the end.
 """
@@ -110,6 +113,7 @@ class FrameResult:
     cuffs3d: Blobs3D
     pose: object  # types.Pose
     flags: tuple[str, ...]
+    view_mask: np.ndarray  # (B,) int64: bit c set when camera c's ray made the blob
 
 
 class FramePipeline:
@@ -175,7 +179,9 @@ class FramePipeline:
         pose = self.pose.process(b3, hints)
         flags.extend(pose.flags)
         self.prev2, self.prev = self.prev, b3
-        return FrameResult(views, assoc.blobs, b3, cuffs, pose, tuple(flags))
+        used = self.fuse_blobs.last_used  # (B, C) bool
+        mask = (used.astype(np.int64) << np.arange(used.shape[1])).sum(axis=1)
+        return FrameResult(views, assoc.blobs, b3, cuffs, pose, tuple(flags), mask)
 
 
 def load_pipeline_inputs(root: Path, summary: "RunSummary", internal_width: int = 320):
@@ -229,7 +235,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     out.mkdir(parents=True, exist_ok=True)
     fps = info.fps
     w2d = CsvWriter(out / "blobs2d.csv", ["frame", "camera", *[f"{b}_{k}" for b in BLOBS for k in ("u", "v", "count", "R")]])
-    w3d = CsvWriter(out / "blobs3d.csv", ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS]])
+    w3d = CsvWriter(
+        out / "blobs3d.csv",
+        ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS], *[f"{b}_viewmask" for b in BLOBS]],
+    )
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
     wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS)])
@@ -260,7 +269,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             t = f / fps
             for bl in res.blobs2d:
                 w2d.write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
-            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist()])
+            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *res.view_mask.tolist()])
             wc.write([f, t, *res.cuffs3d.xyz.ravel()])
             wj.write([f, t, *pose.joints.ravel()])
             wp.write([f, t, *pose.dofs])
