@@ -183,7 +183,7 @@ def _run_process(args) -> int:
 
 # -- demo --------------------------------------------------------------------------
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="render a short session from the clip shipped in the package")
+    p = sub.add_parser("demo", help="render a short session from the clip shipped in the package, then capture it back")
     p.add_argument("--out", type=Path, default=Path("demo_session"), help="session folder (default: demo_session)")
     p.add_argument("--seconds", type=_positive_float, default=4.0, help="seconds to render (default: 4)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -197,10 +197,16 @@ def _run_demo(args) -> int:
             Path(bvh), args.out, cameras=4, seconds=args.seconds, start=0.0, seed=0, fps=30.0, height=1.70,
             units=None, images=False, colors=[], quiet=args.quiet,
         )
+    from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
+
     out = args.out
     print(f"demo: rendered {summary['frames']} frames from {len(summary['cameras'])} cameras of a real CMU walk into {out}/")
     for item in ("calibration.toml", "session.toml", "videos/", "background/", "colors/", "truth/blobs3d.csv", "truth/joints3d.csv"):
         print(f"  {out}/{item}")
+    run = process_session(out, ProcessConfig(overlay=True, progress=not args.quiet))
+    print(f"demo: captured the motion back from the videos ({run.frames} frames, {run.frames / run.seconds:.1f} frame-sets/s):")
+    for item in ("blobs3d.csv", "joints3d.csv", "motion.bvh", "motion.trc", "motion.c3d", "overlay/cam0.png"):
+        print(f"  {out}/output/{item}")
     return 0
 
 
