@@ -16,7 +16,9 @@ What it does:
    wrapped in a timer for the per-stage split (Track2D per camera summed, the three
    Fuse3D, Associate, PoseStage; "other" is the wiring between them);
 4. times ``process_session`` (decode + stages + CSV/BVH/TRC/C3D writing), which writes
-   DIR/output/ (of a reused session too).
+   DIR/output/ (of a reused session too); its fixed set-up (reading the calibration,
+   learning the colour LUT and the background models: ``load_pipeline_inputs``) is
+   timed on its own and reported beside it.
 
 Single core: OMP / OpenBLAS / MKL / numexpr threads are set to 1 in the environment
 before numpy is imported, ``cv2.setNumThreads(1)``, and the process is pinned to one CPU
@@ -143,7 +145,11 @@ def main() -> int:
             t0 = time.perf_counter()
             _render(session, args.clip, args.seconds, args.cameras)
             print(f"rendered {session} in {time.perf_counter() - t0:.1f} s")
-        inputs = load_pipeline_inputs(session, RunSummary())
+        setup_s = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            inputs = load_pipeline_inputs(session, RunSummary())
+            setup_s.append(time.perf_counter() - t0)
         paths, rig, info, sources, n_frames, lut, backgrounds = inputs
         height = info.height_m or 1.70
         fps = info.fps
@@ -162,9 +168,11 @@ def main() -> int:
         _run(pipe, frames[: min(10, n)], fps)  # warm-up (imports, first allocations)
         pipe.close()
         stage_s = []
+        windowed = 0.0
         for _ in range(args.repeats):
             pipe = _open_pipeline(inputs, height)
             stage_s.append(_run(pipe, frames, fps))
+            windowed = sum(getattr(t, "windowed", 0) for t in pipe.trackers) / (n * len(pipe.trackers))
             pipe.close()
 
         # -- per stage (instrumented runs) ---------------------------------------------
@@ -199,6 +207,7 @@ def main() -> int:
     med_stage = statistics.median(stage_s)
     med_decode = statistics.median(decode_s)
     med_session = statistics.median(session_s)
+    med_setup = statistics.median(setup_s)
     fps_stages = n / med_stage
     result = {
         "benchmark": "process_speed",
@@ -212,16 +221,20 @@ def main() -> int:
         "stages_s": stage_s,
         "decode_s": decode_s,
         "process_session_s": session_s,
+        "setup_s": setup_s,
+        "track2d_windowed_fraction": windowed,
         "frame_sets_per_s": {
             "stages_excluding_decode": fps_stages,
             "stages_plus_decode": n / (med_stage + med_decode),
             "decode_only": n / med_decode,
             "process_session": n / med_session,
+            "process_session_without_setup": n / (med_session - med_setup),
         },
         "ms_per_frame_set": {
             "stages": 1000 * med_stage / n,
             "decode": 1000 * med_decode / n,
             "process_session": 1000 * med_session / n,
+            "process_session_without_setup": 1000 * (med_session - med_setup) / n,
             "per_stage": per_stage_ms,
         },
         "target_frame_sets_per_s": TARGET_FPS,
@@ -236,7 +249,9 @@ def main() -> int:
           f"({1000 * med_stage / n:.2f} ms each; target >= {TARGET_FPS:g}: {'met' if result['meets_target'] else 'NOT met'})")
     print(f"  decode only:              {fs['decode_only']:7.1f} frame-sets/s ({1000 * med_decode / n:.2f} ms each)")
     print(f"  stages + decode:          {fs['stages_plus_decode']:7.1f} frame-sets/s")
-    print(f"  process_session (all):    {fs['process_session']:7.1f} frame-sets/s ({1000 * med_session / n:.2f} ms each)")
+    print(f"  process_session (all):    {fs['process_session']:7.1f} frame-sets/s ({1000 * med_session / n:.2f} ms each; "
+          f"{med_setup:.2f} s of it set-up, without it {fs['process_session_without_setup']:.1f} frame-sets/s)")
+    print(f"  Track2D found the foreground in its window on {100 * windowed:.0f} % of views")
     print("  per stage, ms per frame-set:")
     for k, v in per_stage_ms.items():
         print(f"    {k:<14} {v:6.3f}")

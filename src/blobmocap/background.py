@@ -58,6 +58,10 @@ OPEN_PX: int = 3
 GAP_FRAC: float = 0.1
 #: Leave-one-out folds used to measure the false-positive tail with several images.
 MAX_FOLDS: int = 8
+#: Slack (DN) of foreground_mask's integer pre-test, which must never reject a pixel
+#: that the float test accepts: it covers float32 rounding of |I - B|² (about 0.01 DN²
+#: near the threshold, i.e. < 0.002 DN on one channel).
+_PRE_EPS: float = 0.01
 
 
 def _chi2_3_isf(p: float) -> float:
@@ -90,6 +94,11 @@ class BackgroundModel:
     # Precomputed for foreground_mask (not part of the model's identity).
     _thr2: np.ndarray = field(init=False, repr=False)
     _mean2: np.ndarray = field(init=False, repr=False)
+    _pre_ok: bool = field(init=False, repr=False)
+    _mean_u8: np.ndarray = field(init=False, repr=False)
+    _pre_thr: np.ndarray = field(init=False, repr=False)
+    _pixels: np.ndarray = field(init=False, repr=False)
+    _index: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         mean = np.ascontiguousarray(self.mean, dtype=np.float32)
@@ -102,8 +111,31 @@ class BackgroundModel:
             raise ValueError("sigma and k must be positive and finite")
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "sigma", sigma)
-        object.__setattr__(self, "_thr2", (np.float32(self.k) * sigma) ** 2)
+        thr2 = (np.float32(self.k) * sigma) ** 2
+        object.__setattr__(self, "_thr2", thr2)
         object.__setattr__(self, "_mean2", np.maximum(np.einsum("hwc,hwc->hw", mean, mean), 1.0))
+        # The integer pre-test of foreground_mask (see _PRE_EPS): a pixel can only be
+        # changed (|I - B|² > thr²) when some channel differs from B by more than
+        # thr / sqrt(3), so by more than thr / sqrt(3) - 0.5 from round(B). Stored BGRA as
+        # (H, W * 4) single-channel planes for cv2.absdiff / cv2.compare; the alpha
+        # threshold 255 never passes.
+        h, w = sigma.shape
+        pre = np.floor(np.sqrt(thr2 / 3.0) - 0.5 - _PRE_EPS)
+        bgra = np.full((h, w, 4), 255, np.uint8)
+        bgra[..., :3] = np.clip(np.rint(mean), 0, 255)
+        thr4 = np.full((h, w, 4), 255, np.uint8)
+        thr4[..., :3] = np.clip(pre, 0, 254)[..., None]
+        object.__setattr__(self, "_pre_ok", bool(np.all(pre >= 0)))
+        object.__setattr__(self, "_mean_u8", bgra.reshape(h, w * 4))
+        object.__setattr__(self, "_pre_thr", thr4.reshape(h, w * 4))
+        pixels = np.zeros((h * w, 8), np.float32)
+        pixels[:, :3] = mean.reshape(-1, 3)
+        pixels[:, 4] = self._mean2.ravel()
+        pixels[:, 5] = thr2.ravel()
+        pixels[:, 6] = sigma.ravel()
+        pixels[:, 7] = ((SHADOW_NOISE_K * sigma) ** 2).ravel()
+        object.__setattr__(self, "_pixels", pixels)
+        object.__setattr__(self, "_index", np.arange(h * w).reshape(h, w))
 
     @property
     def size(self) -> ImageSize:
@@ -208,23 +240,40 @@ def learn_background(
 
 
 _ONES3 = np.ones((1, 3), np.float32)
+_RGB0 = np.array([1, 1, 1, 0], np.float32)  # sums the colour channels of BGRA rows
+
+
+def _window(model: BackgroundModel, window) -> tuple[int, int, int, int]:
+    h, w = model.sigma.shape
+    if window is None:
+        return 0, 0, w, h
+    x0, y0, x1, y1 = (int(v) for v in window)
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise ValueError(f"window: expected (x0, y0, x1, y1) inside the model's {w}x{h} px, got {tuple(window)}")
+    return x0, y0, x1, y1
 
 
 def foreground_mask(
     model: BackgroundModel,
     image: np.ndarray,
     *,
+    window: tuple[int, int, int, int] | None = None,
     shadow_ratio: tuple[float, float] = SHADOW_RATIO,
     shadow_chroma_tol: float = SHADOW_CHROMA_TOL,
     open_px: int = OPEN_PX,
 ) -> np.ndarray:
     """Foreground pixels of one frame (METHOD.md §3 step 1).
 
-    image : (H, W, 3) uint8 BGR, the model's size.
+    image : (H, W, 3) uint8 BGR, the model's size; or, with ``window``, the
+        (y1 - y0, x1 - x0, 3) part ``frame[y0:y1, x0:x1]`` of such a frame.
+    window : optional (x0, y0, x1, y1) px of the model's grid (x1, y1 exclusive): test only
+        that rectangle. The result is the full-frame mask's part there, except within
+        ``open_px`` of a window edge that is not an image edge (the opening treats the
+        outside like the image's outside).
     shadow_ratio, shadow_chroma_tol : the shadow test (SHADOW_RATIO, SHADOW_CHROMA_TOL);
         ``shadow_ratio=None`` turns shadow suppression off.
     open_px : side of the opening's square element, px (0 or 1: no opening).
-    Returns (H, W) bool.
+    Returns (H, W) bool (the window's shape with ``window``).
 
     A pixel I with background colour B is *changed* when |I − B|² > (k·sigma)². It is a
     *shadow*, not foreground, when it is a dimmed copy of the background: its brightness
@@ -235,37 +284,91 @@ def foreground_mask(
     wall) can still be lost to this test — the price of dropping the subject's shadows;
     the studio's grey floor and off-white walls keep skin at about 0.14-0.25 relative
     chromaticity distortion, well outside the tolerance.
+
+    Speed: an integer pre-test (|I - round(B)| per channel against a per-pixel bound, on
+    uint8 planes) passes every pixel that can be changed and only a few percent of the
+    background; the float tests run on those pixels only. The decisions are the float
+    tests', so the pre-test changes the speed, not the mask.
     """
+    wx0, wy0, wx1, wy1 = _window(model, window)
+    h, w = wy1 - wy0, wx1 - wx0
     img = np.asarray(image)
-    if img.dtype != np.uint8 or img.shape != model.mean.shape:
-        raise ValueError(f"image: expected {model.mean.shape} uint8 BGR, got {img.shape} {img.dtype}")
-    f = img.astype(np.float32)
-    # |I|² and I·B per pixel (two channel sums) give both tests without a difference image.
-    ii = cv2.transform(cv2.multiply(f, f), _ONES3)
-    ib = cv2.transform(cv2.multiply(f, model.mean), _ONES3)
-    d2 = cv2.add(cv2.scaleAdd(ib, -2.0, ii), model._mean2)  # |I - B|²
-    mask = cv2.compare(d2, model._thr2, cv2.CMP_GT)  # uint8 0 / 255
-    if shadow_ratio is not None:
-        # The shadow test only on the changed pixels (a small part of a frame).
-        idx = np.flatnonzero(mask)
-        if idx.size:
-            ii_c, ib_c = ii.ravel()[idx], ib.ravel()[idx]
-            bb_c, sig_c = model._mean2.ravel()[idx], model.sigma.ravel()[idx]
-            alpha = ib_c / bb_c
-            cd2 = ii_c - ib_c * alpha  # |I - alpha B|², the chromaticity distortion
-            tol2 = (SHADOW_NOISE_K * sig_c) ** 2 + (shadow_chroma_tol * shadow_chroma_tol) * (alpha * alpha) * bb_c
-            shadow = (alpha >= shadow_ratio[0]) & (alpha <= shadow_ratio[1]) & (cd2 <= tol2)
-            mask.ravel()[idx[shadow]] = 0
+    if img.dtype != np.uint8 or img.shape != (h, w, 3):
+        raise ValueError(f"image: expected {(h, w, 3)} uint8 BGR, got {img.shape} {img.dtype}")
+    mask = np.zeros((h, w), np.uint8)
+    if model._pre_ok:
+        # Candidates: some channel of |I - round(B)| above its bound (BGRA planes: one
+        # uint32 per pixel is non-zero when any channel passed).
+        bgra = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_BGR2BGRA).reshape(h, w * 4)
+        over = cv2.compare(
+            cv2.absdiff(bgra, model._mean_u8[wy0:wy1, 4 * wx0 : 4 * wx1]),
+            model._pre_thr[wy0:wy1, 4 * wx0 : 4 * wx1],
+            cv2.CMP_GT,
+        )
+        cand = cv2.compare(over.view(np.int32), 0, cv2.CMP_NE)  # (h, w) uint8 0 / 255
+        local = np.flatnonzero(cand.view(bool))  # index into the window's pixels
+        if local.size == 0:
+            return mask.view(bool)
+        flat = local if (h, w) == model.sigma.shape else np.take(model._index[wy0:wy1, wx0:wx1], local)
+        # Gathers of whole rows (one uint32 per BGRA pixel, one 32-byte row of the model)
+        # and no boolean selections: on this data those cost more than the arithmetic.
+        c = np.take(bgra.view(np.uint32).ravel(), local).view(np.uint8).reshape(-1, 4).astype(np.float32)
+        px = np.take(model._pixels, flat, axis=0)  # (N, 8): b g r 0 |B|² thr² sigma (3 sigma)²
+        fb, fg, fr = c[:, 0], c[:, 1], c[:, 2]
+        ii = fb * fb + fg * fg + fr * fr
+        ib = fb * px[:, 0] + fg * px[:, 1] + fr * px[:, 2]
+        bb = px[:, 4]
+        d2 = (ii - np.float32(2.0) * ib) + bb  # |I - B|², as the full-frame formula
+        keep = d2 > px[:, 5]
+        if shadow_ratio is not None:
+            keep &= ~_is_shadow(ii, ib, bb, px[:, 7], shadow_ratio, shadow_chroma_tol)
+        mask.ravel()[local] = keep.view(np.uint8)
+    else:
+        # Bounds below zero (a threshold under ~0.9 DN): the float test on every pixel.
+        f = img.astype(np.float32)
+        mean = np.ascontiguousarray(model.mean[wy0:wy1, wx0:wx1])
+        ii = cv2.transform(cv2.multiply(f, f), _ONES3)
+        ib = cv2.transform(cv2.multiply(f, mean), _ONES3)
+        bb = np.ascontiguousarray(model._mean2[wy0:wy1, wx0:wx1])
+        d2 = cv2.add(cv2.scaleAdd(ib, -2.0, ii), bb)  # |I - B|²
+        sel = np.flatnonzero(d2 > model._thr2[wy0:wy1, wx0:wx1])
+        keep = np.ones(sel.size, bool)
+        if shadow_ratio is not None and sel.size:
+            noise2 = np.take(model._pixels[:, 7], np.take(model._index[wy0:wy1, wx0:wx1], sel))
+            keep = ~_is_shadow(ii.ravel()[sel], ib.ravel()[sel], bb.ravel()[sel], noise2, shadow_ratio, shadow_chroma_tol)
+        mask.ravel()[sel] = keep.view(np.uint8)
     if open_px > 1:
-        kernel = np.ones((open_px, open_px), np.uint8)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
-    return mask.astype(bool)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _open_kernel(open_px))
+    return mask.view(bool)
 
 
-def bounding_rect(mask: np.ndarray, *, gap_frac: float = GAP_FRAC) -> tuple[int, int, int, int] | None:
+def _is_shadow(ii, ib, bb, noise2, shadow_ratio, shadow_chroma_tol) -> np.ndarray:
+    """The shadow test of :func:`foreground_mask`: |I|², I·B, |B|² and (SHADOW_NOISE_K
+    sigma)² per pixel, (N,) float32 each. Returns (N,) bool."""
+    alpha = ib / bb
+    cd2 = ii - ib * alpha  # |I - alpha B|², the chromaticity distortion
+    tol2 = noise2 + (shadow_chroma_tol * shadow_chroma_tol) * (alpha * alpha) * bb
+    return (alpha >= shadow_ratio[0]) & (alpha <= shadow_ratio[1]) & (cd2 <= tol2)
+
+
+_KERNELS: dict[int, np.ndarray] = {}
+
+
+def _open_kernel(n: int) -> np.ndarray:
+    k = _KERNELS.get(n)
+    if k is None:
+        k = _KERNELS[n] = np.ones((n, n), np.uint8)
+    return k
+
+
+def bounding_rect(
+    mask: np.ndarray, *, gap_frac: float = GAP_FRAC, gap_px: float | None = None
+) -> tuple[int, int, int, int] | None:
     """The foreground's bounding rectangle (METHOD.md §3 step 1).
 
     mask : (H, W) bool, e.g. from :func:`foreground_mask`.
+    gap_px : px, overrides ``gap_frac`` x (H + W) / 2 (for a mask of a window of a
+        frame, whose gap is the frame's).
     Returns (x0, y0, x1, y1) int px, columns x0..x1-1 and rows y0..y1-1 (x1, y1
     exclusive, so ``image[y0:y1, x0:x1]`` is the rectangle), or None when there is no
     foreground.
@@ -278,12 +381,19 @@ def bounding_rect(mask: np.ndarray, *, gap_frac: float = GAP_FRAC) -> tuple[int,
     m = np.asarray(mask)
     if m.ndim != 2 or m.dtype != bool:
         raise ValueError(f"mask: expected (H, W) bool, got {m.shape} {m.dtype}")
-    n, _, stats, _ = cv2.connectedComponentsWithStats(m.view(np.uint8), connectivity=8)
-    if n <= 1:
+    # Labelling with statistics costs about 6 ns a pixel: label only the box of the
+    # foreground pixels (same regions, shifted), with Grana's block-based algorithm (the
+    # same regions and statistics as the default, measured 3x faster on one thread).
+    u8 = m.view(np.uint8)
+    ox, oy, bw, bh = cv2.boundingRect(u8)
+    if bw == 0:
         return None
+    n, _, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(u8[oy : oy + bh, ox : ox + bw], 8, cv2.CV_32S, cv2.CCL_GRANA)
     st = stats[1:]
-    boxes = np.stack([st[:, 0], st[:, 1], st[:, 0] + st[:, 2], st[:, 1] + st[:, 3]], axis=1)
-    gap = gap_frac * (m.shape[0] + m.shape[1]) / 2.0
+    if len(st) == 1:
+        return ox, oy, ox + bw, oy + bh
+    boxes = np.stack([st[:, 0] + ox, st[:, 1] + oy, st[:, 0] + st[:, 2] + ox, st[:, 1] + st[:, 3] + oy], axis=1)
+    gap = gap_frac * (m.shape[0] + m.shape[1]) / 2.0 if gap_px is None else float(gap_px)
     inside = np.zeros(len(st), bool)
     inside[int(np.argmax(st[:, cv2.CC_STAT_AREA]))] = True
     while True:

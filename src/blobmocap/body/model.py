@@ -78,6 +78,8 @@ __all__ = [
     "SWIVEL_REF_FALLBACK",
     "SWIVEL_SIGN",
     "BodyDims",
+    "DRILLIS_RATIOS",
+    "MOCAP_RATIOS",
     "forward_kinematics",
     "rotation_matrix",
     "segment_rotations",
@@ -153,6 +155,47 @@ REST_DOFS: Final[np.ndarray] = _rest_dofs()
 REST_DOFS.flags.writeable = False
 
 
+#: Anthropometric fractions of stature H for :meth:`BodyDims.from_height` ("drillis").
+DRILLIS_RATIOS: Final[dict[str, float]] = {
+    "upper_arm": 0.186,
+    "forearm": 0.146,
+    "hand": 0.108,
+    "thigh": 0.245,
+    "shank": 0.246,
+    "foot": 0.152,
+    "ankle_height": 0.039,
+    "shoulder_half_width": 0.10,
+    "shoulder_height": 0.818 - 0.530,
+    "hip_half_width": 0.045,
+    "neck_height": 0.818 - 0.530,
+    "head_center": 0.935 - 0.818,
+    "head_top": 1.0 - 0.818,
+}
+
+#: Fractions of stature H measured on real motion-capture skeletons ("mocap"), written by
+#: ``bench/body_ratios.py``: every clip of shared/data (CMU subjects 01, 11 and 131, BVH
+#: and ASF/AMC; Bandai dataset-1 and -2, one skeleton) retargeted onto our joints at
+#: H = 1.70 m and measured by :meth:`BodyDims.from_joints`; the mean over the four
+#: skeletons (each counted once) / H. Between skeletons the arm bones, the shoulder
+#: breadth and height and the head centre vary by 1.5-4 cm (sd at 1.70 m): the pose
+#: stage's ``estimate_dims`` measures the subject where the blobs allow.
+MOCAP_RATIOS: Final[dict[str, float]] = {
+    "upper_arm": 0.1592,
+    "forearm": 0.1174,
+    "hand": 0.1033,
+    "thigh": 0.2354,
+    "shank": 0.2429,
+    "foot": 0.1051,
+    "ankle_height": 0.0601,
+    "shoulder_half_width": 0.0924,
+    "shoulder_height": 0.2817,
+    "hip_half_width": 0.0431,
+    "neck_height": 0.2550,
+    "head_center": 0.1516,
+    "head_top": 0.2084,
+}
+
+
 @dataclass(frozen=True)
 class BodyDims:
     """Link lengths and torso offsets of the body model, all in metres.
@@ -190,37 +233,35 @@ class BodyDims:
                 raise ValueError(f"BodyDims.{f.name}: expected a finite length > 0 m, got {value!r}")
 
     @classmethod
-    def from_height(cls, height: float) -> BodyDims:
-        """Anthropometric dimensions for a subject of standing height ``height`` (m).
+    def from_height(cls, height: float, ratios: str = "drillis") -> BodyDims:
+        """Dimensions for a subject of standing height ``height`` (m), from fixed ratios.
 
-        Segment lengths as fractions of H from Drillis & Contini (1966) as tabulated by
-        Winter, *Biomechanics and Motor Control of Human Movement*, fig. 4.1: upper arm
-        0.186 H, forearm 0.146 H, hand 0.108 H, thigh 0.245 H, shank 0.246 H, foot 0.152 H,
-        ankle height 0.039 H. Heights above the floor: shoulder 0.818 H, hip joint 0.530 H,
-        head centre ~0.935 H, top of head 1.0 H; so shoulders and neck base sit
-        (0.818 - 0.530) H above the pelvis, the head centre 0.117 H and the top 0.182 H above
-        the neck base. Joint centres are narrower than skin breadths: shoulder joints
+        ratios : "drillis" (default) or "mocap", the fractions of H in :data:`DRILLIS_RATIOS`
+            (anthropometric segment lengths) or :data:`MOCAP_RATIOS` (joint-centre
+            distances of real motion-capture skeletons).
+
+        "drillis": segment lengths as fractions of H from Drillis & Contini (1966) as
+        tabulated by Winter, *Biomechanics and Motor Control of Human Movement*, fig. 4.1:
+        upper arm 0.186 H, forearm 0.146 H, hand 0.108 H, thigh 0.245 H, shank 0.246 H,
+        foot 0.152 H, ankle height 0.039 H. Heights above the floor: shoulder 0.818 H, hip
+        joint 0.530 H, head centre ~0.935 H, top of head 1.0 H; so shoulders and neck base
+        sit (0.818 - 0.530) H above the pelvis, the head centre 0.117 H and the top 0.182 H
+        above the neck base. Joint centres are narrower than skin breadths: shoulder joints
         0.20 H apart, hip joints 0.09 H apart. Standing straight, the model's top of head
         is then exactly H above the floor (0.530 - 0.245 - 0.246 = 0.039).
+
+        "mocap": see :data:`MOCAP_RATIOS`. Mocap skeletons' joint centres are not the
+        anthropometric segment ends: their arms are ~15 % shorter (shoulder → wrist
+        0.27 H, not 0.33 H), the ankle → toe distance is about 0.11 H (the foot's 0.152 H
+        runs from the heel), and the head centre sits higher above a lower neck base.
         """
         if not (math.isfinite(height) and height > 0.0):
             raise ValueError(f"height: expected a finite height > 0 m, got {height!r}")
+        table = {"drillis": DRILLIS_RATIOS, "mocap": MOCAP_RATIOS}.get(ratios)
+        if table is None:
+            raise ValueError(f"ratios: expected 'drillis' or 'mocap', got {ratios!r}")
         h = float(height)
-        return cls(
-            upper_arm=0.186 * h,
-            forearm=0.146 * h,
-            hand=0.108 * h,
-            thigh=0.245 * h,
-            shank=0.246 * h,
-            foot=0.152 * h,
-            ankle_height=0.039 * h,
-            shoulder_half_width=0.10 * h,
-            shoulder_height=(0.818 - 0.530) * h,
-            hip_half_width=0.045 * h,
-            neck_height=(0.818 - 0.530) * h,
-            head_center=(0.935 - 0.818) * h,
-            head_top=(1.0 - 0.818) * h,
-        )
+        return cls(**{name: r * h for name, r in table.items()})
 
     @classmethod
     def from_joints(cls, joints: np.ndarray) -> BodyDims:

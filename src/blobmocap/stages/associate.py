@@ -29,20 +29,26 @@ consistent rays with the seed's eq. 4; the cuff points follow their regions.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
+import cv2
 import numpy as np
 
 from blobmocap.conventions import BLOB_INDEX
 from blobmocap.geometry.camera import Camera
-from blobmocap.geometry.rays import least_squares_point, reliability
+from blobmocap.geometry.rays import _PARALLEL_SIN2, reliability
 from blobmocap.stages.track2d import Candidates, Tracked2D
 from blobmocap.types import Blobs2D, Blobs3D
 
 LH, RH, LF, RF = (BLOB_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
 #: Reach of each pair from the torso blob (m, 1.70 m subject), and (cuff index L, R).
 _PAIRS = {"hands": (LH, RH, 1.05, (0, 1)), "feet": (LF, RF, 1.25, (2, 3))}
+#: Camera.undistort's criterion (repeated: the loop calls cv2 directly, see Associate).
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+_ZERO3 = np.zeros(3)
+_LIMBS = [LH, RH, LF, RF]
 
 
 @dataclass(frozen=True)
@@ -67,13 +73,40 @@ class Associated:
     flags: tuple[str, ...]
 
 
+class _Rays:
+    """The candidates of one kind (hands or feet) of every view, with their rays.
+
+    view, index : (N,) int, the view and the candidate's index in that view's Candidates.
+    o, d : (N, 3) m world, the camera centre and the unit ray through the centroid.
+    cuff_d : (N, 3) unit ray through the cuff point (NaN where there is none).
+    """
+
+    __slots__ = ("cands", "view", "index", "o", "d", "cuff_d", "row")
+
+    def __init__(self, cands, view, index, o, d, cuff_d) -> None:
+        self.cands, self.view, self.index, self.o, self.d, self.cuff_d = cands, view, index, o, d, cuff_d
+        self.row = {(v, k): i for i, (v, k) in enumerate(zip(view.tolist(), index.tolist()))}
+
+
 class Associate:
+    """Speed: the per-frame work is vectorised over candidates and hypotheses: each view's
+    centroids and cuff points are undistorted in one call, every pair of rays is tested at
+    once, and every hypothesis is projected into a view in one call; the camera constants
+    are stacked at ``open`` (no per-call validation of ``Camera`` methods in the loop)."""
+
     def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig()) -> "Associate":
         self.cams = list(cameras)
         self.cfg = config
         self.scale = height_m / 1.70
         self._disagree = 0
         self._facing = np.full(3, np.nan)
+        self._K = [c.K for c in self.cams]
+        self._dist = [c.dist for c in self.cams]
+        self._R = [c.R for c in self.cams]
+        self._RT = [np.ascontiguousarray(c.R.T) for c in self.cams]
+        self._t = [c.t for c in self.cams]
+        self._centers = np.stack([c.center for c in self.cams]) if self.cams else np.zeros((0, 3))
+        self._principal = [c.K[:2, 2] for c in self.cams]
         return self
 
     def close(self) -> None:
@@ -84,29 +117,35 @@ class Associate:
         pred: (B, 3) predicted 3-D blobs for this frame (NaN = unknown) or None."""
         C = len(self.cams)
         flags: list[str] = []
-        out_uv = [None if v is None else v.blobs.uv.copy() for v in views]
-        out_cnt = [None if v is None else v.blobs.count.copy() for v in views]
+        present = [v for v, t in enumerate(views) if t is not None]
+        # camera-first copies of the views' blobs (a missing view: a row nobody reads)
+        B = views[present[0]].blobs.uv.shape[0] if present else 0
+        out_uv = np.full((C, B, 2), np.nan)
+        out_cnt = np.zeros((C, B), np.int64)
+        for v in present:
+            out_uv[v] = views[v].blobs.uv
+            out_cnt[v] = views[v].blobs.count
+        out_uv[:, _LIMBS] = np.nan
+        out_cnt[:, _LIMBS] = 0
         cuv = np.full((C, 4, 2), np.nan)
         ccnt = np.zeros((C, 4), np.int64)
-        points: dict[str, tuple] = {}
+        torso_ok = bool(np.all(np.isfinite(torso)))
+        rays = self._rays(views)
+        points: dict[str, list] = {}
         for name, (a, b, reach, (ca, cb)) in _PAIRS.items():
-            cands = [None if v is None else (v.hands if name == "hands" else v.feet) for v in views]
-            for v in range(C):
-                if out_uv[v] is not None:
-                    out_uv[v][[a, b]] = np.nan
-                    out_cnt[v][[a, b]] = 0
-            found = self._find(cands, torso, reach * self.scale, None if pred is None else pred[[a, b]])
+            r = rays[name]
+            found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]])
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
                 for v, k in support.items():
-                    c = cands[v]
-                    out_uv[v][blob] = c.uv[k]
-                    out_cnt[v][blob] = c.count[k]
+                    c = r.cands[v]
+                    out_uv[v, blob] = c.uv[k]
+                    out_cnt[v, blob] = c.count[k]
                     cuv[v, cuff] = c.cuff_uv[k]
                     ccnt[v, cuff] = c.cuff_count[k]
         # facing from the feet: foot points minus their cuffs, in 3-D
-        facing = self._facing_from(points["feet"], views)
+        facing = self._facing_from(points["feet"], rays["feet"])
         if np.all(np.isfinite(facing)):
             self._facing = facing
         facing_now = self._facing
@@ -117,118 +156,166 @@ class Associate:
                 continue
             swap = self._decide(found, None if pred is None else pred[[a, b]], facing_now, name, flags)
             if swap:
-                for v in range(C):
-                    if out_uv[v] is None:
-                        continue
-                    out_uv[v][[a, b]] = out_uv[v][[b, a]]
-                    out_cnt[v][[a, b]] = out_cnt[v][[b, a]]
-                    cuv[v, [ca, cb]] = cuv[v, [cb, ca]]
-                    ccnt[v, [ca, cb]] = ccnt[v, [cb, ca]]
-        blobs = []
-        for v, t in enumerate(views):
-            if t is None:
-                blobs.append(None)
-                continue
-            bl = t.blobs
-            blobs.append(Blobs2D(bl.frame, bl.t_us, bl.camera, out_uv[v], out_cnt[v], reliability(out_cnt[v], self.cfg.n_min), bl.flags))
+                out_uv[:, [a, b]] = out_uv[:, [b, a]]
+                out_cnt[:, [a, b]] = out_cnt[:, [b, a]]
+                cuv[:, [ca, cb]] = cuv[:, [cb, ca]]
+                ccnt[:, [ca, cb]] = ccnt[:, [cb, ca]]
+        rel = reliability(out_cnt, self.cfg.n_min)
+        blobs: list[Blobs2D | None] = [None] * len(views)
+        for v in present:
+            bl = views[v].blobs
+            blobs[v] = Blobs2D(bl.frame, bl.t_us, bl.camera, out_uv[v], out_cnt[v], rel[v], bl.flags)
+        # a missing view's cuffs stay NaN / 0, as before
         return Associated(blobs, cuv, ccnt, facing_now.copy(), tuple(flags))
 
-    # -- hypotheses ---------------------------------------------------------------
-    def _rays(self, cands):
-        """All candidate rays: list of (view, index, origin, dir)."""
-        rays = []
-        for v, c in enumerate(cands):
-            if c is None or len(c.uv) == 0:
+    # -- rays and projections -------------------------------------------------------
+    def _rays(self, views) -> dict[str, _Rays]:
+        """The rays of every hand and foot candidate and of the feet's cuff points: one
+        undistortion per view (as Camera.rays: NaN pixels give NaN rays)."""
+        per = {"hands": ([], [], [], []), "feet": ([], [], [], [])}
+        for v, t in enumerate(views):
+            if t is None:
                 continue
-            o, d = self.cams[v].rays(c.uv)
-            for k in range(len(c.uv)):
-                rays.append((v, k, o[k], d[k]))
-        return rays
+            parts = [(name, c) for name, c in (("hands", t.hands), ("feet", t.feet)) if c is not None and len(c.uv)]
+            if not parts:
+                continue
+            uv = np.concatenate([np.concatenate([c.uv, c.cuff_uv]) for _, c in parts])
+            ok = np.isfinite(uv).all(axis=1)
+            pts = np.where(ok[:, None], uv, self._principal[v])
+            xy = cv2.undistortPoints(pts[:, None, :], self._K[v], self._dist[v], None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+            d = np.empty((len(uv), 3))
+            d[:, :2] = xy
+            d[:, 2] = 1.0
+            d = d @ self._R[v]  # R^T d for each row
+            d /= np.sqrt((d * d).sum(axis=1))[:, None]
+            d[~ok] = np.nan
+            i = 0
+            for name, c in parts:
+                n = len(c.uv)
+                views_, index, dirs, cuffs = per[name]
+                views_.append(np.full(n, v))
+                index.append(np.arange(n))
+                dirs.append(d[i : i + n])
+                cuffs.append(d[i + n : i + 2 * n])
+                i += 2 * n
+        out = {}
+        for name, (views_, index, dirs, cuffs) in per.items():
+            cands = [None if t is None else (t.hands if name == "hands" else t.feet) for t in views]
+            if views_:
+                vv = np.concatenate(views_)
+                out[name] = _Rays(cands, vv, np.concatenate(index), self._centers[vv], np.concatenate(dirs), np.concatenate(cuffs))
+            else:
+                z = np.zeros((0, 3))
+                out[name] = _Rays(cands, np.zeros(0, np.int64), np.zeros(0, np.int64), z, z, z)
+        return out
 
-    def _find(self, cands, torso, reach, pred) -> list[tuple[np.ndarray, dict[int, int]]]:
-        """Up to two 3-D points with their supporting candidates {view: index}."""
-        rays = self._rays(cands)
-        hyps = []
-        for i in range(len(rays)):
-            vi, _, oi, di = rays[i]
-            for j in range(i + 1, len(rays)):
-                vj, _, oj, dj = rays[j]
-                if vi == vj:
-                    continue
-                X, dist = _midpoint(oi, di, oj, dj)
-                if X is not None and dist < self.cfg.pair_m:
-                    hyps.append(X)
+    def _project(self, v: int, X: np.ndarray) -> np.ndarray:
+        """(H, 3) world points → (H, 2) px of view v, as Camera.project (NaN behind it)."""
+        R, t = self._R[v], self._t[v]
+        z = X @ R[2] + t[2]
+        ok = z > 1e-9  # X is finite here
+        if ok.all():
+            uv, _ = cv2.projectPoints((X @ self._RT[v] + t)[:, None, :], _ZERO3, _ZERO3, self._K[v], self._dist[v])
+            return uv.reshape(-1, 2)
+        out = np.full((len(X), 2), np.nan)
+        if ok.any():
+            uv, _ = cv2.projectPoints((X[ok] @ self._RT[v] + t)[:, None, :], _ZERO3, _ZERO3, self._K[v], self._dist[v])
+            out[ok] = uv.reshape(-1, 2)
+        return out
+
+    # -- hypotheses ---------------------------------------------------------------
+    def _hypotheses(self, r: _Rays, torso, reach, pred) -> np.ndarray:
+        """(H, 3) candidate 3-D points: the midpoints of every pair of rays from two views
+        that pass within ``pair_m`` (closest points in front of both cameras), in pair
+        order, then the finite predictions; minus those out of reach or under the floor."""
+        n = len(r.view)
+        hyps = [np.zeros((0, 3))]
+        if n >= 2:
+            i, j = np.triu_indices(n, 1)
+            diff = r.view[i] != r.view[j]
+            i, j = i[diff], j[diff]
+            oi, di, oj, dj = r.o[i], r.d[i], r.o[j], r.d[j]
+            w = oi - oj
+            b = (di * dj).sum(axis=1)
+            den = 1 - b * b
+            dw_i = (di * w).sum(axis=1)
+            dw_j = (dj * w).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                t1 = (b * dw_j - dw_i) / den
+                t2 = (dw_j - b * dw_i) / den
+            p1 = oi + t1[:, None] * di
+            p2 = oj + t2[:, None] * dj
+            gap = np.sqrt(((p1 - p2) ** 2).sum(axis=1))
+            # parallel rays, rays meeting behind a camera and NaN rays (every comparison
+            # False) give no hypothesis
+            keep = (den >= 1e-9) & (t1 > 0) & (t2 > 0) & (gap < self.cfg.pair_m)
+            hyps.append((p1[keep] + p2[keep]) / 2)
         if pred is not None:
-            hyps.extend(p for p in pred if np.all(np.isfinite(p)))
-        ok = []
-        for X in hyps:
-            if X[2] < -0.1:
-                continue
-            if np.all(np.isfinite(torso)) and np.linalg.norm(X - torso) > reach:
-                continue
-            ok.append(X)
-        used: dict[int, set[int]] = {}
-        found = []
+            hyps.append(pred[np.isfinite(pred).all(axis=1)])
+        X = np.concatenate(hyps)
+        ok = ~(X[:, 2] < -0.1)
+        if torso is not None:
+            ok &= ~(np.sqrt(((X - torso) ** 2).sum(axis=1)) > reach)
+        return X[ok]
+
+    def _find(self, r: _Rays, torso, reach, pred) -> list[tuple[np.ndarray, dict[int, int]]]:
+        """Up to two 3-D points with their supporting candidates {view: index}.
+
+        Support of a hypothesis in a view: that view's candidate nearest to its projection,
+        if nearer than ``support_px`` and not used by the first point. The hypothesis with
+        most supporting views wins, then the least summed distance, then the first.
+        """
+        X = self._hypotheses(r, torso, reach, pred)
+        H = len(X)
+        cands = r.cands
+        views = [v for v, c in enumerate(cands) if c is not None and len(c.uv)]
+        if H == 0 or len(views) < 2:
+            return []
+        # (V, H, K) distance of each hypothesis' projection to each candidate of each view
+        # (inf: padding, or behind the camera)
+        K = max(len(cands[v].uv) for v in views)
+        D = np.full((len(views), H, K), np.inf)
+        for i, v in enumerate(views):
+            uv = cands[v].uv
+            diff = self._project(v, X)[:, None, :] - uv[None]
+            D[i, :, : len(uv)] = np.sqrt((diff * diff).sum(axis=2))
+        D[np.isnan(D)] = np.inf
+        found: list[tuple[np.ndarray, dict[int, int]]] = []
         for _ in range(2):
-            best = None
-            for X in ok:
-                if found and np.linalg.norm(X - found[0][0]) < self.cfg.min_sep_m:
-                    continue
-                support, resid = self._support(X, cands, used)
-                if len(support) < 2:
-                    continue
-                key = (len(support), -resid)
-                if best is None or key > best[0]:
-                    best = (key, X, support)
-            if best is None:
+            k = D.argmin(axis=2)  # (V, H)
+            dk = D.min(axis=2)
+            sup = dk < self.cfg.support_px
+            nsup = sup.sum(axis=0)
+            resid = np.where(sup, dk, 0.0).sum(axis=0)  # in view order, as a running sum
+            eligible = nsup >= 2
+            if found:
+                eligible &= ~(np.sqrt(((X - found[0][0]) ** 2).sum(axis=1)) < self.cfg.min_sep_m)
+            if not eligible.any():
                 break
-            _, X, support = best
-            X = self._refine(support, cands)
-            if found and np.linalg.norm(X - found[0][0]) < self.cfg.min_sep_m:
+            top = nsup[eligible].max()
+            h = int(np.argmin(np.where(eligible & (nsup == top), resid, np.inf)))
+            support = {v: int(k[i, h]) for i, v in enumerate(views) if sup[i, h]}
+            Xr = self._refine(support, r)
+            if found and np.linalg.norm(Xr - found[0][0]) < self.cfg.min_sep_m:
                 break
-            found.append((X, support))
-            for v, k in support.items():
-                used.setdefault(v, set()).add(k)
+            found.append((Xr, support))
+            for i, v in enumerate(views):
+                if v in support:
+                    D[i, :, support[v]] = np.inf  # used by this point
         return found
 
-    def _support(self, X, cands, used) -> tuple[dict[int, int], float]:
-        support, resid = {}, 0.0
-        for v, c in enumerate(cands):
-            if c is None or len(c.uv) == 0:
-                continue
-            p = self.cams[v].project(X[None])[0]
-            if not np.all(np.isfinite(p)):
-                continue
-            d = np.linalg.norm(c.uv - p, axis=1)
-            for k in used.get(v, ()):
-                d[k] = np.inf
-            k = int(np.argmin(d))
-            if d[k] < self.cfg.support_px:
-                support[v] = k
-                resid += d[k]
-        return support, resid
+    def _refine(self, support, r: _Rays) -> np.ndarray:
+        rows = [r.row[v, k] for v, k in support.items()]
+        return _lsq_point(r.o[rows], r.d[rows])
 
-    def _refine(self, support, cands) -> np.ndarray:
-        O, D = [], []
-        for v, k in support.items():
-            o, d = self.cams[v].rays(cands[v].uv[k][None])
-            O.append(o[0])
-            D.append(d[0])
-        return least_squares_point(np.array(O), np.array(D))
-
-    def _facing_from(self, feet, views) -> np.ndarray:
+    def _facing_from(self, feet, r: _Rays) -> np.ndarray:
         dirs = []
         for X, support in feet:
-            O, D = [], []
-            for v, k in support.items():
-                cu = views[v].feet.cuff_uv[k]
-                if np.all(np.isfinite(cu)):
-                    o, d = self.cams[v].rays(cu[None])
-                    O.append(o[0])
-                    D.append(d[0])
-            if len(O) < 2:
+            rows = [r.row[v, k] for v, k in support.items()]
+            rows = [i for i in rows if np.isfinite(r.cuff_d[i, 0])]
+            if len(rows) < 2:
                 continue
-            ankle = least_squares_point(np.array(O), np.array(D))
+            ankle = _lsq_point(r.o[rows], r.cuff_d[rows])
             h = (X - ankle)[:2]
             if np.linalg.norm(h) > 0.02:
                 dirs.append(h / np.linalg.norm(h))
@@ -278,20 +365,42 @@ class Associate:
         return swap
 
 
+def _lsq_point(O: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """geometry.rays.least_squares_point for a few finite rays with unit weights: (J, 3)
+    origins and directions → (3,) m, NaN when the rays do not fix a point (the same
+    normal equations and the same parallel test, solved by Cramer's rule in floats: for
+    J <= C rays numpy's and LAPACK's per-call costs are the whole cost)."""
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    n = 0
+    for (ox, oy, oz), (dx, dy, dz) in zip(O.tolist(), D.tolist()):
+        s = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ux, uy, uz = dx / s, dy / s, dz / s
+        uo = ux * ox + uy * oy + uz * oz
+        a00 += 1.0 - ux * ux
+        a11 += 1.0 - uy * uy
+        a22 += 1.0 - uz * uz
+        a01 -= ux * uy
+        a02 -= ux * uz
+        a12 -= uy * uz
+        b0 += ox - ux * uo
+        b1 += oy - uy * uo
+        b2 += oz - uz * uo
+        n += 1
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not det > _PARALLEL_SIN2 * float(n) ** 3:
+        return np.full(3, np.nan)
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return np.array([
+        (c00 * b0 + c01 * b1 + c02 * b2) / det,
+        (c01 * b0 + c11 * b1 + c12 * b2) / det,
+        (c02 * b0 + c12 * b1 + c22 * b2) / det,
+    ])
+
+
 def _d(a, b) -> float:
     return float(np.linalg.norm(a - b)) if np.all(np.isfinite(b)) else np.inf
-
-
-def _midpoint(o1, d1, o2, d2):
-    """Midpoint of the closest points of two lines and their distance (None if parallel)."""
-    w = o1 - o2
-    b = d1 @ d2
-    den = 1 - b * b
-    if den < 1e-9:
-        return None, np.inf
-    t1 = (b * (d2 @ w) - (d1 @ w)) / den
-    t2 = ((d2 @ w) - b * (d1 @ w)) / den
-    if t1 <= 0 or t2 <= 0:
-        return None, np.inf
-    p1, p2 = o1 + t1 * d1, o2 + t2 * d2
-    return (p1 + p2) / 2, float(np.linalg.norm(p1 - p2))

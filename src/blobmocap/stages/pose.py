@@ -49,6 +49,7 @@ from the solver's own points, which is cheaper. The per-frame path works in Pyth
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -60,7 +61,7 @@ from blobmocap.body.model import BodyDims, rotation_matrix, standing_dofs
 from blobmocap.conventions import BLOB_INDEX, BLOBS, DOFS
 from blobmocap.types import Blobs3D, Pose
 
-__all__ = ["PoseConfig", "PoseStage", "solve_sequence"]
+__all__ = ["PoseConfig", "PoseStage", "SubjectEstimate", "estimate_subject", "solve_sequence"]
 
 _LEFT_FOOT, _RIGHT_FOOT = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 _TORSO, _HEAD = BLOB_INDEX["torso"], BLOB_INDEX["head"]
@@ -114,7 +115,7 @@ class PoseConfig:
 
     height_m: float | None = None
     swivel: ik.SwivelModel | str = "fitted"
-    neck: Literal["length", "axis"] = "length"
+    neck: Literal["length", "axis", "lean"] = "length"
     max_neck_pitch: float = 1.0
     neck_memory: float = 3.0
     feet_line_weight: float = 1.0
@@ -123,10 +124,17 @@ class PoseConfig:
     heading_memory: float = 3.0
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
-    arm_hint_offset_m: float = 0.0
-    leg_hint_offset_m: float = 0.0
+    arm_hint_offset_m: float | None = None
+    leg_hint_offset_m: float | None = None
+    hint_gate_m: float | None = None
     max_iter: int = 8
     estimate_torso_blob: bool = False  # on in the offline runner: image blobs are shirt centroids
+    estimate_dims: bool = False
+    estimate_frames: int = 300
+    trunk_lean_rad: float = 0.0
+    fit_reach: bool = True
+    fit_sigma_m: float = 0.03
+    estimate_every: int = 15
     torso_calib_frames: int = 300
     torso_min_frames: int = 15
     tol_rad: float = 1e-7
@@ -138,19 +146,21 @@ class PoseConfig:
             raise ValueError(
                 f"PoseConfig.swivel: expected a SwivelModel or 'fitted'/'constant'/'zero', got {self.swivel!r}"
             )
-        if self.neck not in ("length", "axis"):
-            raise ValueError(f"PoseConfig.neck: expected 'length' or 'axis', got {self.neck!r}")
+        if self.neck not in ("length", "axis", "lean"):
+            raise ValueError(f"PoseConfig.neck: expected 'length', 'axis' or 'lean', got {self.neck!r}")
         for name in (
             "max_neck_pitch",
             "neck_memory",
             "feet_line_weight",
             "toe_weight",
             "heading_memory",
-            "arm_hint_offset_m",
-            "leg_hint_offset_m",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
+        for name in ("arm_hint_offset_m", "leg_hint_offset_m", "hint_gate_m"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
         for name in ("hint_weight", "hint_swivel_weight"):
             value = getattr(self, name)
@@ -160,12 +170,50 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.feet_line_soft_m: expected None or > 0 m, got {self.feet_line_soft_m!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0:
             raise ValueError(f"PoseConfig.max_iter: expected an int >= 0, got {self.max_iter!r}")
+        for name in ("estimate_frames", "estimate_every", "torso_calib_frames", "torso_min_frames"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"PoseConfig.{name}: expected an int >= 1, got {value!r}")
         if not (self.tol_rad > 0):
             raise ValueError(f"PoseConfig.tol_rad: expected > 0, got {self.tol_rad!r}")
 
     def swivel_model(self) -> ik.SwivelModel:
         """The :class:`SwivelModel` this config names."""
         return self.swivel if isinstance(self.swivel, ik.SwivelModel) else ik.SwivelModel.default(self.swivel)
+
+
+@dataclass(frozen=True)
+class SubjectEstimate:
+    """The subject as the pose stage sees it: its dimensions and where blobs and cuffs sit.
+
+    dims : the :class:`BodyDims` the IK uses.
+    hand_blob_m : m, wrist → hand blob centre (along the hand; the model's hand/2).
+    foot_blob_m : m, ankle → foot blob centre (at a right angle to the shank; foot/2 in
+        the model, but the visible sock's centroid lies further towards the toes where
+        the trousers cover the heel).
+    arm_hint_offset_m, leg_hint_offset_m : m, how far up the forearm / shank the cuff
+        hints lie from the wrist / ankle.
+    torso_below_neck_m : m or None, the torso blob's depth below the neck base
+        (None: the stage's own ``_torso_below_neck``).
+    frames : frames the estimate rests on (0 = the prior alone).
+    """
+
+    dims: BodyDims
+    hand_blob_m: float
+    foot_blob_m: float
+    arm_hint_offset_m: float
+    leg_hint_offset_m: float
+    torso_below_neck_m: float | None = None
+    head_lean_rad: float | None = None
+    frames: int = 0
+
+    @classmethod
+    def from_prior(cls, dims: BodyDims, config: PoseConfig) -> SubjectEstimate:
+        """The estimate before any data: the model's blob centres, the config's cuff offsets
+        (0 where None: hints are taken as the joints themselves)."""
+        arm = config.arm_hint_offset_m or 0.0
+        leg = config.leg_hint_offset_m if config.leg_hint_offset_m is not None else arm
+        return cls(dims, 0.5 * dims.hand, 0.5 * dims.foot, arm, leg)
 
 
 def _unwrap_to(angle: float, previous: float) -> float:
@@ -244,24 +292,122 @@ class PoseStage:
             dims = BodyDims.from_height(config.height_m)
         if not isinstance(dims, BodyDims):
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
-        self.config, self.dims = config, dims
+        self.config, self.prior_dims = config, dims
         self._swivel = config.swivel_model()
+        self._estimate = SubjectEstimate.from_prior(dims, config)
+        self._set_estimate(self._estimate)
+        self._reset_state()
+        self._reset_estimation()
+        return self
+
+    def _set_estimate(self, est: SubjectEstimate) -> None:
+        """Take the subject's dimensions and blob/cuff geometry (per-limb constants as floats:
+        the per-frame path works in floats)."""
+        dims = est.dims
+        old = self.dims
+        self.dims, self._estimate = dims, est
         c = ik.limb_constants(dims)
-        # Per-limb constants as floats (the per-frame path works in floats).
         self._root = [tuple(r) for r in c["root"].tolist()]
         self._l1, self._l2, self._l3 = c["l1"].tolist(), c["l2"].tolist(), c["l3"].tolist()
-        is_arm = c["is_arm"].tolist()
-        # Blob goals: hand blob on the forearm axis, foot blob at a right angle (ik docstring).
-        limbs = list(zip(self._l2, self._l3, is_arm, strict=True))
-        self._blob_along = [l2 + 0.5 * l3 if arm else l2 for l2, l3, arm in limbs]
-        self._blob_across = [0.0 if arm else 0.5 * l3 for _, l3, arm in limbs]
+        # Blob goals: hand blob on the forearm axis, foot blob at a right angle (ik docstring),
+        # at the measured distances from the wrist/ankle.
+        self._tip_blob = [est.hand_blob_m] * 2 + [est.foot_blob_m] * 2
+        self._blob_along = [l2 + est.hand_blob_m for l2 in self._l2[:2]] + self._l2[2:]
+        self._blob_across = [0.0, 0.0, est.foot_blob_m, est.foot_blob_m]
+        self._hint_offset = [est.arm_hint_offset_m] * 2 + [est.leg_hint_offset_m] * 2
+        self._hint_weight = [self.config.hint_weight] * 4
+        # |blob - cuff| expected for a cuff hint on the limb (the gate's reference).
+        self._hint_span = [est.hand_blob_m + est.arm_hint_offset_m] * 2 + [
+            math.hypot(est.foot_blob_m, est.leg_hint_offset_m)
+        ] * 2
+        if old is not None and old == dims:
+            return
         self._neutral = standing_dofs(dims)
         q = self._neutral[ik.limb_dofs_index]
         mid, end, tip = ik.limb_points(q[:, 0], q[:, 1], q[:, 2], q[:, 3], c["root"], c["l1"], c["l2"], c["l3"])
         # (mid, end, tip) of the neutral limbs, m body frame, for limbs never seen.
         self._neutral_points = [tuple(map(tuple, p)) for p in np.stack([mid, end, tip], axis=1).tolist()]
+
+    def _reset_estimation(self) -> None:
+        self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": []}
+        self._est_frames = 0
+        self._est_limit: int | None = None
+        self._reach_from = self.config.estimate_frames // 2
+        self._collect_only = False
+        self._est_frozen = not self.config.estimate_dims
+
+    @property
+    def estimate(self) -> SubjectEstimate:
+        """The subject estimate in use (:class:`SubjectEstimate`)."""
+        return self._estimate
+
+    def calibrate(self, xyz: np.ndarray, hints: np.ndarray | None = None) -> SubjectEstimate:
+        """A first pass over a whole session: estimate the subject from all its frames.
+
+        xyz : (F, 6, 3) m world blobs; hints : (F, 4, 3) or None (as :meth:`process`).
+        The stage then starts afresh (no previous pose) with the estimate fixed, so that
+        every frame, the first included, is solved with it (offline runs; online, the
+        stage estimates over its first ``estimate_frames`` frames instead).
+        Returns the estimate. Needs ``estimate_dims``; otherwise the prior is kept.
+        """
+        xyz = np.asarray(xyz, dtype=np.float64)
+        if xyz.ndim != 3 or xyz.shape[1:] != (len(BLOBS), 3):
+            raise ValueError(f"xyz: expected (F, {len(BLOBS)}, 3), got {xyz.shape}")
+        if hints is not None:
+            hints = np.asarray(hints, dtype=np.float64)
+            if hints.shape != (xyz.shape[0], _N_HINTS, 3):
+                raise ValueError(f"hints: expected ({xyz.shape[0]}, {_N_HINTS}, 3), got {hints.shape}")
+        if self.dims is None:
+            raise ValueError("PoseStage.calibrate: call open() first")
+        if self.config.estimate_dims:
+            # Pass 1: cuff offsets, blob distances and the head's lean (prior dimensions).
+            self._reset_state()
+            self._reset_estimation()
+            self._est_limit = xyz.shape[0] + 1  # no warm-up limit: every frame counts
+            self._reach_from = self._est_limit  # no reach samples yet
+            self._run(xyz, hints)
+            first = estimate_subject(self._samples, self._prior_estimate(), self.config)
+            below = self._below if first.torso_below_neck_m is None else first.torso_below_neck_m
+            first = dataclasses.replace(first, torso_below_neck_m=below)
+            # Pass 2: with those fixed, where the wrists and ankles reach → the dimensions.
+            self._set_estimate(first)
+            self._reset_state()
+            self._samples["reach"] = []
+            self._reach_from, self._est_frozen = 0, False
+            self._est_limit = xyz.shape[0] + 1
+            self._collect_only = True
+            self._run(xyz, hints)
+            self._collect_only = False
+            self._set_estimate(estimate_subject(self._samples, first, self.config, reach_below=below))
+            self._est_frozen = True
         self._reset_state()
-        return self
+        return self._estimate
+
+    def _run(self, xyz: np.ndarray, hints: np.ndarray | None) -> None:
+        for f in range(xyz.shape[0]):
+            self.solve(xyz[f], None if hints is None else hints[f])
+
+    def _prior_estimate(self) -> SubjectEstimate:
+        return SubjectEstimate.from_prior(self.prior_dims, self.config)
+
+    def _collect(self, rows: list, hint_rows: list | None) -> None:
+        """Per-frame samples for :func:`estimate_subject` (world floats)."""
+        if hint_rows is None:
+            return
+        hand, foot = self._samples["hand"], self._samples["foot"]
+        for k in range(4):
+            b, h = rows[_LIMB_BLOBS[k]], hint_rows[k]
+            if _finite(b) and _finite(h):
+                dist = math.sqrt((b[0] - h[0]) ** 2 + (b[1] - h[1]) ** 2 + (b[2] - h[2]) ** 2)
+                (hand if k < 2 else foot).append(dist)
+
+    def _update_estimate(self, final: bool = False) -> None:
+        """Online: the cheap estimates every ``estimate_every`` frames; at the end of the
+        warm-up also the dimensions, from the reach samples of its second half."""
+        below = None
+        if final:
+            below = self._below if self._estimate.torso_below_neck_m is None else self._estimate.torso_below_neck_m
+        self._set_estimate(estimate_subject(self._samples, self._prior_estimate(), self.config, reach_below=below))
 
     def close(self) -> None:
         """Forget the previous pose (a later ``open`` starts afresh)."""
@@ -307,6 +453,15 @@ class PoseStage:
         dofs = (self._neutral if self._dofs is None else self._dofs).copy()
         rows = xyz.tolist()
         hint_rows = hints.tolist() if hints is not None else None
+        if not self._est_frozen and not self._collect_only:
+            self._collect(rows, hint_rows)
+            self._est_frames += 1
+            limit = self._est_limit or self.config.estimate_frames
+            if self._est_frames >= limit:
+                self._update_estimate(final=True)
+                self._est_frozen = True
+            elif self._est_frames % self.config.estimate_every == 0:
+                self._update_estimate()
 
         R, pelvis = self._solve_root(rows, hint_rows, dofs, flags)
         self._solve_limbs(xyz, hints, R, pelvis, dofs, flags)
@@ -340,6 +495,8 @@ class PoseStage:
 
         axis = (v[0] / length, v[1] / length, v[2] / length)
         below = self._torso_below_neck(length)
+        if self._estimate.torso_below_neck_m is not None:
+            below = self._estimate.torso_below_neck_m
         if cfg.neck == "length":
             if self._neck_length is not None and cfg.neck_memory > 0:
                 # Low-pass the distance: near upright the pitch is arccos-sensitive to it.
@@ -348,8 +505,20 @@ class PoseStage:
                 length_s = length
             self._neck_length = length_s
             pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch, below)
+        elif cfg.neck == "lean":
+            beta = self._estimate.head_lean_rad or 0.0
+            # The head's offset (hc sin p, b + hc cos p) from the torso blob at the angle beta
+            # from the body axis: hc sin(p - beta) = b sin(beta).
+            hc = dims.head_center
+            pitch = beta + math.asin(min(max(below * math.sin(beta) / hc, -1.0), 1.0))
+            pitch = min(max(pitch, -cfg.max_neck_pitch), cfg.max_neck_pitch)
         else:
             pitch = beta = 0.0
+        if not self._est_frozen and self._x_prev is not None:
+            xp = self._x_prev
+            hn = math.hypot(xp[0], xp[1])
+            if hn > 0.5:
+                self._samples["lean"].append(math.atan2((v[0] * xp[0] + v[1] * xp[1]) / hn, v[2]))
 
         cues, weights = [], []
         lf, rf = rows[_LEFT_FOOT], rows[_RIGHT_FOOT]
@@ -441,13 +610,20 @@ class PoseStage:
             blob, hint = blobs[i], hint_rows[i]
             blob_ok = _finite(blob)
             hint_ok = hint is not None and _finite(hint)
+            if hint_ok and blob_ok and cfg.hint_gate_m is not None:
+                # A cuff whose distance from its blob is off the expected is not on the limb
+                # (e.g. a sleeve ring that caught the shirt's body): the blob alone serves.
+                span = math.sqrt((blob[0] - hint[0]) ** 2 + (blob[1] - hint[1]) ** 2 + (blob[2] - hint[2]) ** 2)
+                if abs(span - self._hint_span[i]) > cfg.hint_gate_m:
+                    hint_ok = False
+                    flags.append(f"hint_rejected:{ik.LIMB_NAMES[i]}")
             name = ik.LIMB_NAMES[i]
             if not (blob_ok or hint_ok):
                 flags.append(("held:" if self._limb_ok[i] else "neutral:") + name)
                 continue
             warm = self._limb_ok[i]
             lower = self._lower[i]
-            passes = 2 if hint_ok and blob_ok and i >= 2 and cfg.leg_hint_offset_m > 0 else 1
+            passes = 2 if hint_ok and blob_ok and i >= 2 and self._hint_offset[i] > 0 else 1
             for _ in range(passes):
                 if hint_ok:
                     goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower)
@@ -469,6 +645,8 @@ class PoseStage:
                     tol=cfg.tol_rad,
                 )
                 lower = limb.lower
+            if hint_ok and not self._est_frozen and self._est_frames >= self._reach_from:
+                self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
             lat, lon, sw = limb.lat, limb.lon, limb.swivel
             if previous is not None:
                 lat, lon = _unwrap_lat_lon(lat, lon, previous[i][0], previous[i][1])
@@ -493,10 +671,12 @@ class PoseStage:
         lower : the link-2 direction for the cuff offset (previous frame's or this one's).
         """
         cfg = self.config
-        offset = cfg.arm_hint_offset_m if i < 2 else cfg.leg_hint_offset_m
+        offset = self._hint_offset[i]
         if blob is None:
             return ik._vadd(hint, lower, offset), self._l2[i], 0.0, self._swivel.angle1
-        goal, direction = ik.fuse_hint(i, blob, hint, lower, self._l3[i], weight=cfg.hint_weight, offset=offset)
+        goal, direction = ik.fuse_hint(
+            i, blob, hint, lower, 2.0 * self._tip_blob[i], weight=self._hint_weight[i], offset=offset
+        )
         target = self._swivel.angle1
         if cfg.hint_swivel_weight > 0:
             target = self._hinted_swivel(i, goal, direction)
@@ -528,6 +708,148 @@ class PoseStage:
 def _finite(row) -> bool:
     """All three coordinates finite (rows are lists of floats)."""
     return math.isfinite(row[0]) and math.isfinite(row[1]) and math.isfinite(row[2])
+
+
+#: Fewest samples for an estimate to replace its prior.
+_MIN_SAMPLES = 15
+
+
+def fit_reach_sphere(
+    points: np.ndarray,
+    centre: np.ndarray,
+    radius: float,
+    free: tuple[int, ...],
+    sigma: np.ndarray,
+    *,
+    tau: float = 0.85,
+    scale: float = 0.02,
+    iters: int = 30,
+) -> tuple[np.ndarray, float]:
+    """Where a limb's root sits and how long the limb is, from where its end has been.
+
+    points : (N, 3) m, the wrist (ankle) positions of the frames, in the frame of the root's
+        prior ``centre`` (3,) m. The end lies within ``L1 + L2`` of the root, on that sphere
+        when the limb is straight, which real limbs often are (arms hanging, the stance leg:
+        the 90th percentile of |end - root| is 0.95-1.0 of L1 + L2 on every walk, wave and
+        bow of shared/data; runs ~0.8-0.9).
+    radius : m, the prior L1 + L2.  free : indices of the centre's coordinates to fit.
+    sigma : (len(free) + 1,) m, the prior's standard deviations (centre coords, radius).
+    tau : the expectile of |end - root| - radius that is zero: an asymmetric least squares
+        (residuals outside the sphere weigh tau, inside 1 - tau), smooth and robust enough.
+    scale : m, the typical residual, relating the data term to the prior's.
+    Returns centre (3,) and radius: a Gauss-Newton MAP fit, the prior as Gaussian.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    c = np.array(centre, dtype=np.float64)
+    idx = list(free)
+    x0 = np.array([c[i] for i in idx] + [radius])
+    x = x0.copy()
+    prior = (scale / np.asarray(sigma, dtype=np.float64)) ** 2
+    for _ in range(iters):
+        c[idx] = x[:-1]
+        d = p - c
+        n = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        res = n - x[-1]
+        w = np.where(res > 0.0, tau, 1.0 - tau)
+        jac = np.hstack([-(d / n[:, None])[:, idx], -np.ones((len(p), 1))])
+        h = (jac * w[:, None]).T @ jac / len(p) + np.diag(prior)
+        g = (jac * w[:, None]).T @ res / len(p) + prior * (x - x0)
+        step = np.linalg.solve(h, -g)
+        x = x + step
+        if np.max(np.abs(step)) < 1e-7:
+            break
+    c[idx] = x[:-1]
+    return c, float(x[-1])
+
+
+def estimate_subject(
+    samples: dict[str, np.ndarray],
+    prior: SubjectEstimate,
+    config: PoseConfig,
+    reach_below: float | None = None,
+) -> SubjectEstimate:
+    """The subject's blob/cuff geometry and dimensions from per-frame samples.
+
+    samples : what :class:`PoseStage` collects per frame (m): ``"hand"`` the distances
+        |hand blob - wrist cuff| of both arms, ``"foot"`` |foot blob - ankle cuff| of both
+        legs, pooled left and right (the model is symmetric).
+    prior : the estimate without data (:meth:`SubjectEstimate.from_prior`).
+    Returns a :class:`SubjectEstimate`; a quantity with fewer than 15 samples keeps its
+    prior.
+
+    Cuff offsets (unless fixed in the config): the cuff lies on the forearm behind the
+    wrist and the hand blob beyond it, so median |hand - cuff| = hand/2 + offset. The hand
+    (wrist → hand tip, 0.103 H in real skeletons, 1-2 mm between them) is the best-known
+    length of the body, so offset = median |hand - cuff| - hand/2. The ankle's cuff
+    comes from the same ring (``Track2DConfig.cuff_radius_px``) in the same views: the
+    same offset. Foot blob: with the cuff ``offset`` up the shank and the blob at a right
+    angle to it, |foot - cuff|² = foot_blob² + offset².
+    """
+    d = prior.dims
+    hand = np.asarray(samples.get("hand", ()), dtype=np.float64)
+    foot = np.asarray(samples.get("foot", ()), dtype=np.float64)
+    arm_off, leg_off = prior.arm_hint_offset_m, prior.leg_hint_offset_m
+    if config.arm_hint_offset_m is None and hand.size >= _MIN_SAMPLES:
+        arm_off = min(max(float(np.median(hand)) - prior.hand_blob_m, 0.0), 0.5 * d.forearm)
+    if config.leg_hint_offset_m is None:
+        leg_off = arm_off
+    foot_blob = prior.foot_blob_m
+    if foot.size >= _MIN_SAMPLES:
+        f2 = float(np.median(foot)) ** 2 - leg_off**2
+        foot_blob = min(max(math.sqrt(max(f2, 0.0)), 0.25 * d.foot), d.foot)
+    lean = np.asarray(samples.get("lean", ()), dtype=np.float64)
+    head_lean = prior.head_lean_rad
+    if lean.size >= _MIN_SAMPLES:
+        head_lean = float(np.median(lean)) - config.trunk_lean_rad
+    below = prior.torso_below_neck_m
+    reach = np.asarray(samples.get("reach", ()), dtype=np.float64).reshape(-1, 4)
+    dims = d
+    if config.fit_reach and reach_below is not None and reach.shape[0] >= 2 * _MIN_SAMPLES:
+        dims, below = _fit_dims(reach, d, reach_below, config)
+    n = int(max(hand.size, foot.size) // 2)
+    return SubjectEstimate(dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, below, head_lean, n)
+
+
+def _fit_dims(reach: np.ndarray, d: BodyDims, below: float, config: PoseConfig) -> tuple[BodyDims, float]:
+    """Limb lengths, shoulder place and torso-blob depth from the wrists and ankles.
+
+    reach : (N, 4) rows (limb index, goal x, y, z), body frame relative to the pelvis,
+    solved with ``d`` and ``below``. Legs first: the hips' height (the pelvis's, that is:
+    the torso blob's depth) and the leg length; then the shoulders' height and breadth and
+    the arm length in the corrected frame. Right limbs are mirrored onto the left.
+    Each length is split into its two links by the prior's ratio.
+    """
+    limb = reach[:, 0].astype(int)
+    pts = reach[:, 1:].copy()
+    pts[limb % 2 == 1, 1] *= -1.0  # right → left
+    legs, arms = pts[limb >= 2], pts[limb < 2]
+    s = config.fit_sigma_m
+    leg0 = d.thigh + d.shank
+    arm0 = d.upper_arm + d.forearm
+    dz, leg = 0.0, leg0
+    import os
+    mode = os.environ.get("FITMODE", "both")
+    if len(legs) >= _MIN_SAMPLES and mode in ("both", "legs"):
+        c, leg = fit_reach_sphere(legs, np.array([0.0, d.hip_half_width, 0.0]), leg0, (2,), np.array([2 * s, 0.5 * s]))
+        dz = float(c[2])
+    sh, sw, arm = d.shoulder_height, d.shoulder_half_width, arm0
+    if len(arms) >= _MIN_SAMPLES and mode in ("both", "arms"):
+        arms = arms - np.array([0.0, 0.0, dz])  # in the frame of the corrected pelvis
+        c, arm = fit_reach_sphere(
+            arms, np.array([0.0, d.shoulder_half_width, d.shoulder_height]), arm0, (1, 2), np.array([s, s, s])
+        )
+        sw, sh = max(float(c[1]), 0.02), float(c[2])
+    k_leg, k_arm = leg / leg0, arm / arm0
+    new = dataclasses.replace(
+        d,
+        thigh=d.thigh * k_leg,
+        shank=d.shank * k_leg,
+        upper_arm=d.upper_arm * k_arm,
+        forearm=d.forearm * k_arm,
+        shoulder_half_width=sw,
+        shoulder_height=sh,
+    )
+    return new, below + dz
 
 
 def solve_sequence(

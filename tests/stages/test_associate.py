@@ -1,0 +1,137 @@
+"""Tests of the multi-view hand / foot association (blobmocap.stages.associate).
+
+Data: the seeded 4-camera rig of conftest (640x480, distorted lenses) and a subject
+made of known 3-D points facing +x (so the subject's left is +y): hands, feet and the
+feet's cuff points (the trouser hem, behind and above each foot centre). Each view gets
+candidate regions by projecting the points, in a shuffled order and with shuffled (or
+no) 2-D labels, plus an out-of-reach distractor. Tolerances: 2-D entries are the
+candidates themselves (1e-9 px); fused 3-D points 1 mm (projections are exact, the only
+error is floating point).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blobmocap.conventions import BLOB_INDEX, BLOBS
+from blobmocap.stages.associate import Associate
+from blobmocap.stages.fuse3d import Fuse3D
+from blobmocap.stages.track2d import Candidates, Tracked2D
+from blobmocap.types import Blobs2D
+
+LH, RH, LF, RF = (BLOB_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
+TORSO = np.array([0.0, 0.0, 1.05])
+HEAD = np.array([0.0, 0.0, 1.62])
+POINTS = {  # subject faces +x: left = +y
+    LH: np.array([0.10, 0.42, 1.02]),
+    RH: np.array([0.05, -0.40, 0.98]),
+    LF: np.array([0.04, 0.13, 0.05]),
+    RF: np.array([-0.02, -0.12, 0.05]),
+}
+CUFFS = {  # wrists (hands) and trouser hems (feet): behind (-x) and above each foot
+    LH: np.array([0.05, 0.36, 1.08]),
+    RH: np.array([0.00, -0.34, 1.04]),
+    LF: np.array([-0.05, 0.13, 0.13]),
+    RF: np.array([-0.11, -0.12, 0.13]),
+}
+DISTRACTOR = np.array([1.6, 1.4, 0.6])  # skin-coloured thing out of the hands' reach
+
+
+def make_views(rig, rng, *, label_mode="shuffled", drop_view=None, empty_view=None):
+    """Tracked2D per camera with hand and foot candidates projected from POINTS."""
+    views = []
+    for v, cam in enumerate(rig):
+        if v == drop_view:
+            views.append(None)
+            continue
+        uv = np.full((len(BLOBS), 2), np.nan)
+        count = np.zeros(len(BLOBS), np.int64)
+        uv[BLOB_INDEX["torso"]] = cam.project(TORSO)[0]
+        uv[BLOB_INDEX["head"]] = cam.project(HEAD)[0]
+        count[[BLOB_INDEX["torso"], BLOB_INDEX["head"]]] = 400
+        blobs = Blobs2D(3, 100_000, cam.name, uv, count, np.where(count > 0, 0.9, 0.0))
+        cand = {}
+        for kind, (a, b) in (("hands", (LH, RH)), ("feet", (LF, RF))):
+            ids = [a, b] + ([-99] if kind == "hands" else [])
+            if v == empty_view:
+                cand[kind] = Candidates.empty()
+                continue
+            order = rng.permutation(len(ids))
+            pts = [POINTS[i] if i >= 0 else DISTRACTOR for i in ids]
+            cuffs = [CUFFS[i] if i >= 0 else DISTRACTOR + 0.05 for i in ids]
+            if label_mode == "shuffled":
+                labels = rng.permutation([a, b, -1][: len(ids)])
+            else:
+                labels = np.full(len(ids), -1)
+            cand[kind] = Candidates(
+                cam.project(np.array(pts)[order]),
+                np.array([60, 55, 30][: len(ids)], np.int64)[order],
+                cam.project(np.array(cuffs)[order]),
+                np.full(len(ids), 12, np.int64),
+                np.asarray(labels, np.int64),
+            )
+        views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, cand["hands"], cand["feet"]))
+    return views
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_left_right_consistent_in_all_views_and_3d(rig4, seed):
+    rng = np.random.default_rng(seed)
+    views = make_views(rig4, rng)
+    out = Associate().open(list(rig4)).process(views, TORSO, None)
+    for v, cam in enumerate(rig4):
+        for b, X in POINTS.items():
+            np.testing.assert_allclose(out.blobs[v].uv[b], cam.project(X)[0], atol=1e-9, err_msg=f"{cam.name} {BLOBS[b]}")
+            assert out.blobs[v].count[b] > 0 and out.blobs[v].reliability[b] > 0
+        # torso and head pass through untouched
+        np.testing.assert_array_equal(out.blobs[v].uv[BLOB_INDEX["head"]], views[v].blobs.uv[BLOB_INDEX["head"]])
+        # cuff points follow their regions (track2d.CUFFS order: left_wrist, right_wrist, left_ankle, right_ankle)
+        for k, b in enumerate((LH, RH, LF, RF)):
+            np.testing.assert_allclose(out.cuffs_uv[v, k], cam.project(CUFFS[b])[0], atol=1e-9)
+    np.testing.assert_allclose(out.facing, [1.0, 0.0, 0.0], atol=1e-6)
+    assert "init:hands" in out.flags and "init:feet" in out.flags
+    b3 = Fuse3D().open(list(rig4)).process(out.blobs)
+    for b, X in POINTS.items():
+        np.testing.assert_allclose(b3.xyz[b], X, atol=1e-3, err_msg=BLOBS[b])
+        assert b3.views[b] == 4
+
+
+def test_without_2d_labels_and_with_a_missing_and_an_empty_view(rig4):
+    rng = np.random.default_rng(7)
+    views = make_views(rig4, rng, label_mode="none", drop_view=1, empty_view=2)
+    out = Associate().open(list(rig4)).process(views, TORSO, None)
+    assert out.blobs[1] is None
+    assert np.isnan(out.blobs[2].uv[[LH, RH, LF, RF]]).all()
+    b3 = Fuse3D().open(list(rig4)).process(out.blobs)
+    for b, X in POINTS.items():
+        np.testing.assert_allclose(b3.xyz[b], X, atol=1e-3, err_msg=BLOBS[b])
+        assert b3.views[b] == 2
+
+
+def test_tracking_follows_the_prediction(rig4):
+    """With a prediction the pairing nearest to it wins; here the prediction says the
+    subject's left hand is at RH's place (a subject seen from behind would give this) and
+    the association follows it, in every view."""
+    rng = np.random.default_rng(3)
+    views = make_views(rig4, rng)
+    pred = np.full((len(BLOBS), 3), np.nan)
+    pred[LH], pred[RH] = POINTS[RH] + 0.02, POINTS[LH] - 0.02
+    pred[LF], pred[RF] = POINTS[LF], POINTS[RF]
+    out = Associate().open(list(rig4)).process(views, TORSO, pred)
+    for v, cam in enumerate(rig4):
+        np.testing.assert_allclose(out.blobs[v].uv[LH], cam.project(POINTS[RH])[0], atol=1e-9)
+        np.testing.assert_allclose(out.blobs[v].uv[RH], cam.project(POINTS[LH])[0], atol=1e-9)
+        np.testing.assert_allclose(out.blobs[v].uv[LF], cam.project(POINTS[LF])[0], atol=1e-9)
+    assert not any(f.startswith("init:") for f in out.flags)
+
+
+def test_no_candidates_gives_nan_hands_and_feet(rig4):
+    rng = np.random.default_rng(0)
+    views = make_views(rig4, rng)
+    views = [Tracked2D(t.blobs, t.cuffs_uv, t.cuffs_count, t.rect, Candidates.empty(), Candidates.empty()) for t in views]
+    out = Associate().open(list(rig4)).process(views, TORSO, None)
+    for bl in out.blobs:
+        assert np.isnan(bl.uv[[LH, RH, LF, RF]]).all()
+        assert (bl.count[[LH, RH, LF, RF]] == 0).all()
+    assert np.isnan(out.cuffs_uv).all()
