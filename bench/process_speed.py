@@ -183,8 +183,7 @@ def main() -> int:
                 "track2d": [_Timer(t) for t in pipe.trackers],
                 "fuse3d_labels": [_Timer(pipe.fuse_labels)],
                 "associate": [_Timer(pipe.associate)],
-                "fuse3d_blobs": [_Timer(pipe.fuse_blobs)],
-                "fuse3d_cuffs": [_Timer(pipe.fuse_cuffs)],
+                "fuse3d_blobs_and_cuffs": [_Timer(pipe.fuse_blobs)],
                 "pose": [_Timer(pipe.pose)],
             }
             total = _run(pipe, frames, fps)

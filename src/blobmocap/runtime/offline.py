@@ -133,9 +133,8 @@ class FramePipeline:
         tcfg = Track2DConfig(internal_width=internal_width)
         self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
         self.associate = Associate().open(list(rig), height_m=height_m)
-        self.fuse_labels = Fuse3D().open(list(rig))  # torso and head, as each view labels them
-        self.fuse_blobs = Fuse3D().open(list(rig))
-        self.fuse_cuffs = Fuse3D().open(list(rig))
+        self.fuse_labels = Fuse3D().open(list(rig))  # the torso, as each view labels it
+        self.fuse_blobs = Fuse3D().open(list(rig))  # the six blobs and the four cuff points
         # the torso blob is the visible shirt's centroid: let the stage find where it sits
         self.pose = PoseStage().open(dims, PoseConfig(estimate_torso_blob=True))
         self.prev: Blobs3D | None = None
@@ -143,7 +142,7 @@ class FramePipeline:
         return self
 
     def close(self) -> None:
-        for st in (*self.trackers, self.associate, self.fuse_labels, self.fuse_blobs, self.fuse_cuffs, self.pose):
+        for st in (*self.trackers, self.associate, self.fuse_labels, self.fuse_blobs, self.pose):
             st.close()
 
     def _prediction(self) -> np.ndarray | None:
@@ -165,23 +164,39 @@ class FramePipeline:
         priors = [None] * len(self.rig) if pred is None else [c.project(pred) for c in self.rig]
         views = [tr.process(frame, t_us, img, pr) for tr, img, pr in zip(self.trackers, images, priors)]
         flags: list[str] = [fl for v in views for fl in v.blobs.flags]
-        labelled = self.fuse_labels.process([v.blobs for v in views])
-        assoc = self.associate.process(views, labelled.xyz[0], pred)
+        # the torso as the views label it: the association's reach test needs it
+        torso = self.fuse_labels.process([_rows(v.blobs, slice(0, 1)) for v in views])
+        assoc = self.associate.process(views, torso.xyz[0], pred)
         flags.extend(assoc.flags)
-        b3 = self.fuse_blobs.process(assoc.blobs)
-        cuffs = self.fuse_cuffs.process(
-            [
-                Blobs2D(frame, t_us, v.blobs.camera, assoc.cuffs_uv[i], assoc.cuffs_count[i], reliability(assoc.cuffs_count[i], 2))
-                for i, v in enumerate(views)
-            ]
-        )
+        # one fusion for the six blobs and the four cuff points (10 points per view)
+        both = []
+        for i, bl in enumerate(assoc.blobs):
+            cc = assoc.cuffs_count[i]
+            both.append(
+                Blobs2D(
+                    frame, t_us, bl.camera,
+                    np.concatenate([bl.uv, assoc.cuffs_uv[i]]),
+                    np.concatenate([bl.count, cc]),
+                    np.concatenate([bl.reliability, reliability(cc, 2)]),
+                    bl.flags,
+                )
+            )
+        fused = self.fuse_blobs.process(both)
+        nb = len(BLOBS)
+        b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
+        cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
         hints = np.where(cuffs.held[:, None], np.nan, cuffs.xyz) if use_cuffs else None
         pose = self.pose.process(b3, hints)
         flags.extend(pose.flags)
         self.prev2, self.prev = self.prev, b3
-        used = self.fuse_blobs.last_used  # (B, C) bool
+        used = self.fuse_blobs.last_used[: len(BLOBS)]  # (B, C) bool
         mask = (used.astype(np.int64) << np.arange(used.shape[1])).sum(axis=1)
         return FrameResult(views, assoc.blobs, b3, cuffs, pose, tuple(flags), mask)
+
+
+def _rows(b: Blobs2D, rows: slice) -> Blobs2D:
+    """The same view's Blobs2D for a subset of its points."""
+    return Blobs2D(b.frame, b.t_us, b.camera, b.uv[rows], b.count[rows], b.reliability[rows], b.flags)
 
 
 def load_pipeline_inputs(root: Path, summary: "RunSummary", internal_width: int = 320):
