@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -34,7 +35,6 @@ from blobmocap.body.model import BodyDims
 from blobmocap.body.retarget import load_motion
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 STATURE_M = 1.70
 FIELDS = tuple(f.name for f in dataclasses.fields(BodyDims))
 
@@ -48,10 +48,21 @@ def skeleton_of(name: str) -> str:
     return f"cmu{subject}" if subject.isdigit() else "other"
 
 
-def clips() -> list[Path]:
-    found = sorted((DATA / "bandai_namco_motion").glob("dataset-*/*.bvh"))
-    found += sorted((DATA / "cmu_mocap" / "bvh").glob("*.bvh"))
-    found += sorted((DATA / "cmu_mocap" / "asf_amc").glob("*.amc"))
+def shared_data() -> Path:
+    """``$BLOBMOCAP_SHARED`` (the shared folder or its data/), else ``<repo>/../shared/data``."""
+    env = os.environ.get("BLOBMOCAP_SHARED")
+    for p in ([Path(env) / "data", Path(env)] if env else []) + [ROOT.parent / "shared" / "data"]:
+        if p.is_dir():
+            return p
+    raise FileNotFoundError("shared/data not found (set BLOBMOCAP_SHARED)")
+
+
+def clips(data: Path | None = None) -> list[Path]:
+    """Every real clip of shared/data: Bandai BVH, CMU BVH and ASF/AMC."""
+    data = shared_data() if data is None else data
+    found = sorted((data / "bandai_namco_motion").glob("dataset-*/*.bvh"))
+    found += sorted((data / "cmu_mocap" / "bvh").glob("*.bvh"))
+    found += sorted((data / "cmu_mocap" / "asf_amc").glob("*.amc"))
     return found
 
 

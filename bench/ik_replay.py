@@ -4,8 +4,11 @@ For each session folder (made by ``bench/accuracy.py --work DIR`` or by ``blobmo
 + ``blobmocap process``), the pose stage is fed, frame by frame, what the pipeline fed it,
 read back from ``output/blobs3d.csv`` (the six fused blobs, held ones included, as the
 runner passes them) and ``output/cuffs3d.csv`` (the cuff hints), and its joints are
-compared with ``truth/joints3d.csv``: MPJPE over the 12 limb joints and per-joint medians,
-per session and pooled over all frames.
+compared with ``truth/joints3d.csv``: MPJPE over the 12 limb joints and per-joint medians
+(each column: the mean of the left and right medians, the worse in brackets), per
+session and pooled over all frames. With the runner's own settings (``--config plain
+--dims drillis --estimate none``) it reproduces ``output/joints3d.csv``: the same MPJPE as
+``bench/accuracy.py`` to 0.01 cm.
 
 The runner passes a cuff as NaN where its fusion held it (no rays this frame);
 ``cuffs3d.csv`` has no views column, so a held cuff is recognised as a row repeating the
@@ -16,18 +19,45 @@ true joints (plus ``--noise-cm`` of Gaussian noise per coordinate), hints = the 
 wrists/ankles moved ``--hint-offset-cm`` up the forearm/shank (``--no-hints`` for none):
 the IK's own floor.
 
-Dimensions (``--dims``): ``height`` = ``BodyDims.from_height(session height)`` (what the
-runner does without ``estimate_dims``), ``joints`` = ``BodyDims.from_joints(truth)`` (the
-true skeleton: an oracle), ``session`` (default) = the stage's own estimate from the
-session (``pose.estimate_session_dims``, the runner's first pass), ``online`` = what the
-stage estimates as it goes (``PoseConfig(estimate_dims=True)``), ``prior`` = from_height
-alone with the stage's online estimation off.
+Settings: ``--config images`` (default, ``PoseConfig.for_images()``) or ``plain``
+(``PoseConfig(estimate_torso_blob=True)``, the runner's before), then ``--set NAME=VALUE``
+overrides; ``--dims``: the dimensions the stage is opened with, ``mocap`` (default,
+``BodyDims.from_height(H, ratios="mocap")``; ``--loso``: the ratios of the other
+skeletons only, for a subject the ratios were not derived from), ``drillis`` (the
+runner's before) or ``joints`` (``BodyDims.from_joints(truth)``, an oracle);
+``--estimate``: ``session`` (default, ``PoseStage.calibrate`` first, the offline runner's
+two passes), ``online`` (the stage estimates over its first frames) or ``none``.
 
-    .venv/bin/python bench/ik_replay.py /tmp/acc/*/                    # pipeline inputs
-    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --dims height       # the old default
-    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --truth-blobs --noise-cm 1
-    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --set hint_weight=0.7 --set leg_hint_offset_m=0.02
-    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --per-joint       # all joints' medians
+``--steps`` prints the table of what each step bought (each row adds one thing):
+
+    .venv/bin/python bench/accuracy.py --work /tmp/acc --reuse --seconds 8   # renders + process
+    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --steps
+    .venv/bin/python bench/ik_replay.py /tmp/acc/*/                    # the new settings
+    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --config plain --dims drillis --estimate none  # the old
+    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --truth-blobs --noise-cm 1 --hint-offset-cm 3
+    .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --set hint_gate_m=0.03 --show-dims --per-joint
+
+Measured (pooled; MPJPE and medians in cm; the 4 clips of bench/accuracy.py, 8 s, seed 0,
+693 frames; held out: Bandai dataset-1 call and bow, dataset-2 walk and wave-right-hand,
+CMU 01_01 and 131_01, 8 s or the whole clip, 1216 frames; two more held-out clips, Bandai
+dataset-1 walk and run, are left out there: the perception swaps their hands (and, in the
+run, feet) in 100 % of the frames, so nothing the IK does matters for them):
+
+    step                                                  accuracy clips      held out
+                                                          MPJPE wrist elbow   MPJPE wrist elbow
+    0 shipped (Drillis ratios, cuffs taken as the joints)  8.92  3.67 12.04    8.74  3.57 12.20
+    1 + ratios of real mocap skeletons                      8.58  3.92  6.90    8.16  4.04  5.88
+    2 + cuff offset and blob distances from the session     8.26  3.23  7.03    7.93  3.51  6.05
+    3 + cuff gate 4 cm                                      8.18  2.83  7.01    7.89  3.39  6.05
+    4 + body axis from the measured head lean               7.01  2.84  7.82    6.35  3.71  7.09
+    5 + shoulders and arm length from the wrists' reach     6.56  2.63  6.38    6.14  2.66  6.33
+    6 + arm swivel 1/4 towards the cuff's (for_images)      6.48  2.63  5.43    6.04  2.66  5.79
+
+(``--steps`` prints all columns, ankles, knees, shoulders and hips too.) Decisions were made
+on the accuracy clips and checked on the held-out ones. Every step lowers the MPJPE on
+both; some columns get worse at a step: 1 the wrists, ankles and hips (the shorter,
+real-skeleton limbs meet goals still placed as if the cuffs were the joints), 4 the
+elbows (the corrected trunk moves the prior shoulders; step 5 refits them).
 
 Exit code 0, or 2 on bad arguments / unreadable sessions.
 """
@@ -172,15 +202,16 @@ def prior_dims(s: Session, args) -> BodyDims:
 
 def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, BodyDims]:
     """Joints (F, J, 3) of the stage on one session, seconds per frame, the dims used."""
-    cfg_kw = {"estimate_torso_blob": not args.truth_blobs, **overrides}
-    if args.estimate != "none":
-        cfg_kw.setdefault("estimate_dims", True)
-    cfg = PoseConfig(**cfg_kw)
+    base = PoseConfig.for_images() if args.config == "images" else PoseConfig(estimate_torso_blob=True)
+    cfg_kw = {"estimate_dims": args.estimate != "none", **overrides}
+    if args.truth_blobs:
+        cfg_kw.setdefault("estimate_torso_blob", False)  # true blobs are the pelvis-neck midpoint
+    cfg = dataclasses.replace(base, **cfg_kw)
     stage = PoseStage().open(prior_dims(s, args), cfg)
-    t0 = time.perf_counter()
     if args.estimate == "session":  # the runner's optional first pass
         stage.calibrate(s.blobs, s.hints)
     joints = np.empty_like(s.truth)
+    t0 = time.perf_counter()
     for f in range(len(s.blobs)):
         stage.solve(s.blobs[f], None if s.hints is None else s.hints[f])
         joints[f] = stage.last_joints()
@@ -209,6 +240,59 @@ def _header() -> str:
     return f"{'session':34s} {'frm':>5s} {'MPJPE':>6s} " + " ".join(f"{g + ' (max)':>13s}" for g, _ in GROUPS)
 
 
+#: ``--steps``: (label, settings); each row adds one thing to the one before.
+STEPS: tuple[tuple[str, dict], ...] = (
+    ("0 shipped: Drillis ratios, cuffs as the joints", {"config": "plain", "dims": "drillis", "estimate": "none"}),
+    ("1 + ratios of real mocap skeletons", {"config": "plain", "dims": "mocap", "estimate": "none"}),
+    ("2 + cuff offset, blob distances from the session",
+     {"config": "plain", "estimate": "session", "set": {"fit_reach": False}}),
+    ("3 + cuff gate 4 cm", {"config": "plain", "estimate": "session", "set": {"fit_reach": False, "hint_gate_m": 0.04}}),
+    ("4 + body axis from the measured head lean",
+     {"config": "plain", "estimate": "session", "set": {"fit_reach": False, "hint_gate_m": 0.04, "neck": "lean"}}),
+    ("5 + shoulders, arm length from the wrists' reach",
+     {"config": "plain", "estimate": "session", "set": {"hint_gate_m": 0.04, "neck": "lean"}}),
+    ("6 + arm swivel 1/4 to the cuff's (for_images)", {"config": "images", "estimate": "session"}),
+    ("6, online (no first pass)", {"config": "images", "estimate": "online"}),
+    ("6, leave-one-skeleton-out ratios", {"config": "images", "estimate": "session", "loso": True}),
+    ("oracle: 6 with the true skeleton", {"config": "images", "dims": "joints", "estimate": "session",
+                                          "set": {"fit_reach": False}}),
+)
+
+
+def run_all(sessions: list[Session], args, overrides: dict, quiet: bool = False) -> tuple[dict, list[float]]:
+    """Figures per session and pooled; seconds per frame per session."""
+    results, est_all, truth_all, times = {}, [], [], []
+    for s in sessions:
+        est, dt, dims = run_session(s, args, overrides)
+        fig = figures(est, s.truth)
+        results[s.name] = fig
+        est_all.append(est)
+        truth_all.append(s.truth)
+        times.append(dt)
+        if not quiet:
+            print(_row(s.name, fig))
+            if args.show_dims:
+                d = dataclasses.asdict(dims)
+                print("    dims: " + ", ".join(f"{k}={v:.3f}" for k, v in d.items()))
+    results["pooled"] = figures(np.concatenate(est_all), np.concatenate(truth_all))
+    return results, times
+
+
+def steps_table(sessions: list[Session], args) -> dict:
+    """The ``--steps`` table (markdown), printed; returns {label: pooled figures}."""
+    cols = ["MPJPE"] + [g for g, _ in GROUPS]
+    print("| step | " + " | ".join(cols) + " |")
+    print("|---" * (len(cols) + 1) + "|")
+    out = {}
+    for label, step in STEPS:
+        a = argparse.Namespace(**{**vars(args), "dims": "mocap", "loso": False, **{k: v for k, v in step.items() if k != "set"}})
+        res, _ = run_all(sessions, a, step.get("set", {}), quiet=True)
+        fig = res["pooled"]
+        out[label] = fig
+        print(f"| {label} | {fig['mpjpe_cm']:.2f} | " + " | ".join(f"{fig[g][0]:.2f} ({fig[g][1]:.2f})" for g, _ in GROUPS) + " |")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench/ik_replay.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("sessions", nargs="+", type=Path, help="processed session folders")
@@ -220,6 +304,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--estimate", choices=("none", "online", "session"), default="session",
                     help="the stage's dimension estimation: off, online (warm-up), or a first pass "
                     "over the session (PoseStage.calibrate) (default: session)")
+    ap.add_argument("--config", choices=("images", "plain"), default="images",
+                    help="the stage's settings before --set: PoseConfig.for_images() (default), or "
+                    "PoseConfig(estimate_torso_blob=True) (the runner's before for_images)")
     ap.add_argument("--truth-blobs", action="store_true", help="blobs (and hints) from the true joints")
     ap.add_argument("--noise-cm", type=float, default=0.0, help="with --truth-blobs: Gaussian noise per coordinate, cm")
     ap.add_argument("--hint-offset-cm", type=float, default=0.0, help="with --truth-blobs: hints this far up the forearm/shank")
@@ -229,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-joint", action="store_true", help="print every joint's median too")
     ap.add_argument("--show-dims", action="store_true", help="print the dimensions used per session")
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--steps", action="store_true", help="the table of steps (STEPS): each row adds one thing")
     args = ap.parse_args(argv)
     overrides = parse_set(args.set)
     try:
@@ -237,23 +325,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ik_replay: {exc}", file=sys.stderr)
         return 2
 
+    if args.steps:
+        results = steps_table(sessions, args)
+        if args.json:
+            args.json.write_text(json.dumps({"argv": sys.argv[1:] if argv is None else argv, "steps": results}, indent=1))
+        return 0
     print(_header())
-    results, est_all, truth_all, times = {}, [], [], []
-    for s in sessions:
-        est, dt, dims = run_session(s, args, overrides)
-        fig = figures(est, s.truth)
-        results[s.name] = fig
-        est_all.append(est)
-        truth_all.append(s.truth)
-        times.append(dt)
-        print(_row(s.name, fig))
-        if args.show_dims:
-            d = dataclasses.asdict(dims)
-            print("    dims: " + ", ".join(f"{k}={v:.3f}" for k, v in d.items()))
-    pooled = figures(np.concatenate(est_all), np.concatenate(truth_all))
-    results["pooled"] = pooled
-    print(_row("pooled", pooled))
-    print(f"pose stage: {1000 * max(times):.3f} ms per frame (slowest session mean)")
+    results, times = run_all(sessions, args, overrides)
+    print(_row("pooled", results["pooled"]))
+    print(f"pose stage: {1000 * max(times):.3f} ms per frame (slowest session mean; calibrate() not counted)")
     if args.per_joint:
         for j in JOINTS:
             print(f"  {j:16s} " + " ".join(f"{results[k]['joints'][j]:6.2f}" for k in results))

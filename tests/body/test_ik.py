@@ -318,3 +318,42 @@ def test_estimate_height_from_standing_blobs(height: float) -> None:
         ik.estimate_height(np.zeros((3, 5, 3)))
     with pytest.raises(ValueError, match="head"):
         ik.estimate_height(np.full((3, 6, 3), np.nan))
+
+
+# -- BodyDims.from_height ratios -----------------------------------------------------------
+def test_from_height_mocap_ratios() -> None:
+    """The "mocap" ratios: the model stands about H tall, with the shorter arms, ankle →
+    toe distance and higher head centre of real mocap skeletons; "drillis" stays the
+    default; an unknown name is refused."""
+    from blobmocap.body.model import DRILLIS_RATIOS, MOCAP_RATIOS  # noqa: PLC0415
+
+    assert BodyDims.from_height(1.7) == BodyDims.from_height(1.7, ratios="drillis")
+    assert set(MOCAP_RATIOS) == set(DRILLIS_RATIOS) == set(vars(DIMS))
+    for height in (1.55, 1.70, 1.92):
+        d = BodyDims.from_height(height, ratios="mocap")
+        assert vars(d) == pytest.approx({k: r * height for k, r in MOCAP_RATIOS.items()})
+        standing = d.ankle_height + d.shank + d.thigh + d.neck_height + d.head_top
+        assert standing == pytest.approx(height, rel=0.01)
+    mocap, drillis = BodyDims.from_height(1.7, ratios="mocap"), BodyDims.from_height(1.7)
+    assert mocap.upper_arm + mocap.forearm < 0.9 * (drillis.upper_arm + drillis.forearm)
+    assert mocap.foot < 0.75 * drillis.foot and mocap.head_center > drillis.head_center
+    with pytest.raises(ValueError, match="ratios"):
+        BodyDims.from_height(1.7, ratios="winter")
+
+
+def test_mocap_ratios_are_what_bench_body_ratios_derives(shared_data) -> None:
+    """MOCAP_RATIOS are the numbers bench/body_ratios.py measures on shared/data."""
+    import importlib.util  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from blobmocap.body.model import MOCAP_RATIOS  # noqa: PLC0415
+
+    path = Path(__file__).resolve().parents[2] / "bench" / "body_ratios.py"
+    spec = importlib.util.spec_from_file_location("body_ratios", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.clips(shared_data)
+    got = mod.ratios()
+    for name, value in MOCAP_RATIOS.items():
+        assert got[name] == pytest.approx(value, abs=1e-4), name
+    assert set(mod.per_skeleton()) == {"bandai", "cmu01", "cmu11", "cmu131"}

@@ -13,6 +13,7 @@ band (γ, 2γ) in which a foot blob has two solutions (ik.solve_limb).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -384,3 +385,196 @@ def test_torso_blob_depth_is_estimated_from_the_data() -> None:
     for _ in range(30):
         off = plain.process(blobs3d(xyz))
     assert np.linalg.norm(off.joints[JOINT_INDEX["pelvis"]] - pelvis) > 0.05
+
+
+# -- subject estimation (PoseConfig.estimate_dims, PoseStage.calibrate) ---------------------
+from blobmocap.stages.pose import IMAGE_SETTINGS, SubjectEstimate, estimate_subject, fit_reach_sphere  # noqa: E402
+
+
+def cuff_hints(J: np.ndarray, arm: float, leg: float) -> np.ndarray:
+    """(..., 4, 3) wrist/ankle hints moved ``arm``/``leg`` m up the forearm/shank."""
+    hints = J[..., HINT_JOINTS, :].copy()
+    for k, mid in enumerate(MIDS):
+        up = J[..., mid, :] - J[..., HINT_JOINTS[k], :]
+        hints[..., k, :] += (arm if k < 2 else leg) * up / np.linalg.norm(up, axis=-1, keepdims=True)
+    return hints
+
+
+def test_estimate_subject_measures_cuff_offsets_and_the_foot_blob() -> None:
+    """|hand - cuff| = hand/2 + offset gives the offset; |foot - cuff|² = foot_blob² + offset²."""
+    rng = np.random.default_rng(40)
+    cfg = PoseConfig(estimate_dims=True)
+    prior = SubjectEstimate.from_prior(DIMS, cfg)
+    assert (prior.hand_blob_m, prior.foot_blob_m) == (0.5 * DIMS.hand, 0.5 * DIMS.foot)
+    assert (prior.arm_hint_offset_m, prior.leg_hint_offset_m, prior.frames) == (0.0, 0.0, 0)
+    samples = {
+        "hand": list(0.5 * DIMS.hand + 0.032 + rng.normal(0.0, 0.005, 200)),
+        "foot": list(math.hypot(0.11, 0.032) + rng.normal(0.0, 0.005, 200)),
+    }
+    est = estimate_subject(samples, prior, cfg)
+    assert est.arm_hint_offset_m == pytest.approx(0.032, abs=0.002)
+    assert est.leg_hint_offset_m == est.arm_hint_offset_m  # the same ring of pixels
+    assert est.foot_blob_m == pytest.approx(0.11, abs=0.003)
+    assert est.dims == DIMS  # no reach samples: the dimensions stay the prior's
+    # Offsets fixed in the config are kept; too few samples keep the prior.
+    fixed = PoseConfig(estimate_dims=True, arm_hint_offset_m=0.01, leg_hint_offset_m=0.02)
+    est = estimate_subject(samples, SubjectEstimate.from_prior(DIMS, fixed), fixed)
+    assert (est.arm_hint_offset_m, est.leg_hint_offset_m) == (0.01, 0.02)
+    few = estimate_subject({"hand": samples["hand"][:5], "foot": []}, prior, cfg)
+    assert dataclasses.replace(few, frames=0) == prior
+
+
+def test_fit_reach_sphere_finds_the_root_and_the_reach() -> None:
+    """Ends on a sphere when straight, inside it when bent: the expectile fit finds the
+    centre and radius; a tight prior keeps them."""
+    rng = np.random.default_rng(41)
+    centre, radius = np.array([0.0, 0.12, 0.44]), 0.47
+    d = rng.normal(0.0, 1.0, (600, 3))
+    d[:, 2] -= 1.0  # mostly downwards, like arms
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = radius * np.where(rng.random(600) < 0.4, 1.0, rng.uniform(0.5, 0.95, 600))
+    pts = centre + d * r[:, None] + rng.normal(0.0, 0.005, (600, 3))
+    prior_c = np.array([0.0, 0.16, 0.48])
+    c, rad = fit_reach_sphere(pts, prior_c, 0.50, (1, 2), np.array([1.0, 1.0, 1.0]))
+    assert c[0] == 0.0  # not a fitted coordinate
+    np.testing.assert_allclose(c[1:], centre[1:], atol=0.01)
+    assert rad == pytest.approx(radius, abs=0.01)
+    c, rad = fit_reach_sphere(pts, prior_c, 0.50, (1, 2), np.array([1e-4, 1e-4, 1e-4]))
+    np.testing.assert_allclose(c, prior_c, atol=1e-3)
+    assert rad == pytest.approx(0.50, abs=1e-3)
+
+
+def _subject_session(rng: np.random.Generator, dims: BodyDims, n: int = 240) -> np.ndarray:
+    """(n, 23) poses of ``dims``: upright, turning, arms often straight, legs below."""
+    q = np.tile(standing_dofs(dims), (n, 1))
+    t = np.arange(n)
+    q[:, 5] = 0.02 * t  # turning slowly
+    q[:, 0] = 0.3 * np.sin(0.05 * t)
+    for limb, side in ((0, 1.0), (1, -1.0)):
+        q[:, IDX[limb, 0]] = rng.uniform(-1.4, 0.9, n)
+        q[:, IDX[limb, 1]] = side * rng.uniform(0.2, 2.4, n)
+        q[:, IDX[limb, 3]] = np.where(rng.random(n) < 0.5, rng.uniform(0.0, 0.1, n), rng.uniform(0.3, 1.8, n))
+    q[:, IDX[:2, 2]] = SWIVEL.constant[:2]
+    for limb, side in ((2, 1.0), (3, -1.0)):
+        q[:, IDX[limb, 0]] = -math.pi / 2 + 0.15 * np.sin(0.1 * t)
+        q[:, IDX[limb, 1]] = side * 0.3
+        q[:, IDX[limb, 2]] = SWIVEL.constant[2]
+        q[:, IDX[limb, 3]] = np.where(rng.random(n) < 0.6, 0.0, rng.uniform(0.3, 0.9, n))
+    return q
+
+
+def test_calibrate_measures_the_subject_from_a_session() -> None:
+    """A subject with narrower, lower shoulders and shorter arms than the (mocap) prior,
+    cuffs 3 cm up the forearm/shank: the first pass finds the offsets, moves the arms'
+    dimensions towards the truth, and the fit improves on the prior's."""
+    rng = np.random.default_rng(42)
+    prior = BodyDims.from_height(1.70, ratios="mocap")
+    truth = dataclasses.replace(prior, shoulder_half_width=0.12, shoulder_height=0.44, upper_arm=0.25, forearm=0.19)
+    q = _subject_session(rng, truth)
+    J = forward_kinematics(q, truth)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0)
+    stage = PoseStage().open(prior, cfg)
+    est = stage.calibrate(xyz, hints)
+    assert stage.estimate is est and stage.dims == est.dims and stage.prior_dims == prior
+    assert est.arm_hint_offset_m == pytest.approx(0.03, abs=0.003)
+    assert est.leg_hint_offset_m == pytest.approx(0.03, abs=0.003)
+
+    def arm(d: BodyDims) -> np.ndarray:
+        return np.array([d.shoulder_half_width, d.shoulder_height, d.upper_arm + d.forearm])
+
+    before, after = np.abs(arm(prior) - arm(truth)), np.abs(arm(est.dims) - arm(truth))
+    assert np.all(after < before) and after.sum() < 0.6 * before.sum()  # observed 0.5
+    assert est.dims.upper_arm / est.dims.forearm == pytest.approx(prior.upper_arm / prior.forearm)
+    limb = [JOINT_INDEX[n] for n in LIMB_JOINTS]
+
+    def mpjpe(s: PoseStage) -> float:
+        out = np.array([s.process(blobs3d(xyz[f], f), hints[f]).joints for f in range(len(q))])
+        return float(np.linalg.norm(out[:, limb] - J[:, limb], axis=-1).mean())
+
+    calibrated = mpjpe(stage)
+    plain = mpjpe(PoseStage().open(prior, dataclasses.replace(cfg, estimate_dims=False)))
+    assert calibrated < 0.7 * plain
+    # calibrate() without estimate_dims keeps the prior.
+    off = PoseStage().open(prior, dataclasses.replace(cfg, estimate_dims=False))
+    assert off.calibrate(xyz, hints).dims == prior
+    with pytest.raises(ValueError, match="xyz"):
+        stage.calibrate(xyz[:, :5], hints)
+    with pytest.raises(ValueError, match="hints"):
+        stage.calibrate(xyz, hints[:-1])
+
+
+def test_online_estimation_settles_and_freezes() -> None:
+    """Online, the estimate follows the data over the first ``estimate_frames`` frames and
+    then stays; every frame stays fast enough for video rate."""
+    rng = np.random.default_rng(43)
+    q = _subject_session(rng, DIMS, n=120)
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.025, 0.025)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, estimate_frames=60, estimate_every=15)
+    stage = PoseStage().open(DIMS, cfg)
+    seen = []
+    for f in range(len(q)):
+        stage.process(blobs3d(xyz[f], f), hints[f])
+        seen.append(stage.estimate)
+    assert seen[0].frames == 0 and seen[0].arm_hint_offset_m == 0.0
+    assert seen[59].arm_hint_offset_m == pytest.approx(0.025, abs=0.003)
+    assert all(e is seen[59] for e in seen[60:])  # frozen after the warm-up
+    # close() + open() start over from the prior.
+    stage.close()
+    assert stage.open(DIMS, cfg).estimate.frames == 0
+
+
+def test_neck_lean_mode_recovers_a_forward_head() -> None:
+    """An upright trunk with the head nodded 0.4 rad throughout: "lean" measures the head's
+    constant forward offset against the vertical and gives back trunk and nod."""
+    rng = np.random.default_rng(44)
+    q = _subject_session(rng, DIMS, n=90)
+    q[:, DOFS.index("neck_pitch")] = 0.4
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.0, 0.0)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, hint_swivel_weight=0.0)
+    stage = PoseStage().open(DIMS, cfg)
+    est = stage.calibrate(xyz, hints)
+    beta = math.atan2(DIMS.head_center * math.sin(0.4), 0.5 * DIMS.neck_height + DIMS.head_center * math.cos(0.4))
+    # (measured against the previous frame's heading, which lags the turn by 0.02 rad)
+    assert est.head_lean_rad == pytest.approx(beta, abs=1e-3)
+    for f in range(0, 90, 10):
+        pose = stage.process(blobs3d(xyz[f], f), hints[f])
+        assert pose.dofs[DOFS.index("neck_pitch")] == pytest.approx(0.4, abs=1e-2)
+        np.testing.assert_allclose(pose.joints[[JOINT_INDEX["pelvis"], JOINT_INDEX["neck"]]],
+                                   J[f, [JOINT_INDEX["pelvis"], JOINT_INDEX["neck"]]], atol=5e-3)  # heading lag
+    # The blob distance of "axis" gives no pitch: the trunk is then tilted by beta.
+    axis = PoseStage().open(DIMS, dataclasses.replace(cfg, neck="axis", estimate_dims=False))
+    tilted = axis.process(blobs3d(xyz[0]), hints[0])
+    z = rotation_matrix(tilted.dofs[3:6])[:, 2]
+    assert math.acos(min(z[2], 1.0)) == pytest.approx(beta, abs=0.02)
+
+
+def test_a_cuff_off_its_limb_is_rejected() -> None:
+    """A wrist cuff 10 cm from where a cuff on the forearm would be is dropped (flagged);
+    the hand blob alone then places the wrist, as without hints."""
+    rng = np.random.default_rng(45)
+    q = plausible_pose(rng)
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), J[HINT_JOINTS].copy()
+    up = J[MIDS[0]] - J[HINT_JOINTS[0]]
+    hints[0] += 0.10 * up / np.linalg.norm(up)  # 10 cm up the forearm
+    cfg = PoseConfig(swivel=SWIVEL, hint_gate_m=0.04)
+    pose = PoseStage().open(DIMS, cfg).process(blobs3d(xyz), hints)
+    assert "hint_rejected:left_arm" in pose.flags and "hint:right_arm" in pose.flags
+    np.testing.assert_allclose(pose.joints, J, atol=1e-6)
+    kept = PoseStage().open(DIMS, CONFIG).process(blobs3d(xyz), hints)
+    assert np.linalg.norm(kept.joints[HINT_JOINTS[0]] - J[HINT_JOINTS[0]]) > 0.01
+
+
+def test_image_settings_and_new_config_validation() -> None:
+    cfg = PoseConfig.for_images(hint_gate_m=0.05)
+    for name, value in IMAGE_SETTINGS.items():
+        if name != "hint_gate_m":
+            assert getattr(cfg, name) == value
+    assert cfg.hint_gate_m == 0.05
+    for bad in ({"hint_gate_m": -0.1}, {"arm_hint_offset_m": float("nan")}, {"estimate_frames": 0},
+                {"estimate_every": 1.5}, {"leg_hint_swivel_weight": 2.0}, {"neck": "nod"}):
+        with pytest.raises(ValueError):
+            PoseConfig(**bad)

@@ -10,6 +10,12 @@ frame is processed, none dropped.
 blobs3d.csv records per blob the number of rays used (``<blob>_views``) and which
 cameras gave them (``<blob>_viewmask``: bit c set for camera c of calibration.toml).
 
+Offline runs take two passes: perception (tracking, association, fusion) over every
+frame, writing blobs2d / blobs3d / cuffs3d; then the IK, with the subject's proportions
+measured from the whole session (``PoseStage.calibrate``), writing joints, pose, BVH
+and TRC. The live runtime will do it in one pass (the stage estimates over its first
+frames), as ``FramePipeline.process`` does.
+
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
 killed run keeps what it finished; motion.c3d and summary.json are written at the end.
 """
@@ -136,7 +142,9 @@ class FramePipeline:
         self.fuse_labels = Fuse3D().open(list(rig))  # the torso, as each view labels it
         self.fuse_blobs = Fuse3D().open(list(rig))  # the six blobs and the four cuff points
         # the torso blob is the visible shirt's centroid: let the stage find where it sits
-        self.pose = PoseStage().open(dims, PoseConfig(estimate_torso_blob=True))
+        # blobs and cuffs measured in images: the shirt centroid, cuffs up the limbs, the
+        # subject's proportions measured from the session (see PoseConfig.for_images)
+        self.pose = PoseStage().open(dims, PoseConfig.for_images())
         self.prev: Blobs3D | None = None
         self.prev2: Blobs3D | None = None
         return self
@@ -157,7 +165,8 @@ class FramePipeline:
         xyz[prev.views == 0] = np.nan
         return xyz
 
-    def process(self, frame: int, t_us: int, images: list, use_cuffs: bool = True) -> FrameResult:
+    def perceive(self, frame: int, t_us: int, images: list) -> "Perceived":
+        """Everything before the IK: 2-D tracking, association, 3-D fusion."""
         from blobmocap.geometry.rays import reliability  # noqa: PLC0415
 
         pred = self._prediction()
@@ -185,13 +194,44 @@ class FramePipeline:
         nb = len(BLOBS)
         b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
-        hints = np.where(cuffs.held[:, None], np.nan, cuffs.xyz) if use_cuffs else None
-        pose = self.pose.process(b3, hints)
-        flags.extend(pose.flags)
         self.prev2, self.prev = self.prev, b3
-        used = self.fuse_blobs.last_used[: len(BLOBS)]  # (B, C) bool
+        used = self.fuse_blobs.last_used[:nb]  # (B, C) bool
         mask = (used.astype(np.int64) << np.arange(used.shape[1])).sum(axis=1)
-        return FrameResult(views, assoc.blobs, b3, cuffs, pose, tuple(flags), mask)
+        return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask)
+
+    @staticmethod
+    def hints_of(cuffs: Blobs3D) -> np.ndarray:
+        """(4, 3) wrist/ankle hints for the IK: fused cuff points, NaN where held."""
+        return np.where(cuffs.held[:, None], np.nan, cuffs.xyz)
+
+    def process(self, frame: int, t_us: int, images: list, use_cuffs: bool = True) -> FrameResult:
+        """One frame-set, online (the IK estimates the subject over the first frames)."""
+        per = self.perceive(frame, t_us, images)
+        pose = self.pose.process(per.blobs3d, self.hints_of(per.cuffs3d) if use_cuffs else None)
+        return FrameResult(per.views, per.blobs2d, per.blobs3d, per.cuffs3d, pose, per.flags + tuple(pose.flags), per.view_mask)
+
+
+@dataclass(frozen=True)
+class Perceived:
+    views: list
+    blobs2d: list
+    blobs3d: Blobs3D
+    cuffs3d: Blobs3D
+    flags: tuple[str, ...]
+    view_mask: np.ndarray
+
+
+def _next_images(rig, iters, f: int, summary: "RunSummary") -> list:
+    """The next image of every camera (None where a frame is missing or corrupt)."""
+    images = []
+    for c, it in zip(rig, iters):
+        img = next(it, None)
+        if img is None:
+            summary.count(f"no_frame:{c.name}")
+            if summary.counts[f"no_frame:{c.name}"] == 1:
+                summary.warn(f"{c.name}: frame {f} missing or corrupt; the view is skipped where it has no frame")
+        images.append(img)
+    return images
 
 
 def _rows(b: Blobs2D, rows: slice) -> Blobs2D:
@@ -243,7 +283,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     else:
         height = 1.70
         summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming 1.70 m")
-    dims = BodyDims.from_height(height)
+    dims = BodyDims.from_height(height, ratios="mocap")
     pipe = FramePipeline().open(rig, lut, backgrounds, dims, height, cfg.internal_width)
 
     out = paths.output
@@ -256,49 +296,61 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     )
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
-    wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS)])
+    wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS), *[f"{c}_views" for c in CUFFS]])
     bvh = BvhWriter(out / "motion.bvh", dims, fps)
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     all_joints = []
-    iters = [iter_frames(p) for p in sources]
+    kept_b3, kept_hints, kept_rects, kept_blobs2d = [], [], [], []
     try:
-        for f in tqdm(range(n_frames), desc="process", unit="frame", disable=not cfg.progress, file=sys.stderr):
+        # Pass 1: perception. Every frame's 2-D and 3-D blobs are written as they come.
+        iters = [iter_frames(p) for p in sources]
+        for f in tqdm(range(n_frames), desc="track", unit="frame", disable=not cfg.progress, file=sys.stderr):
             t_us = int(time_us(f, fps))
-            images = []
-            for c, it in zip(rig, iters):
-                img = next(it, None)
-                if img is None:
-                    summary.count(f"no_frame:{c.name}")
-                    if summary.counts[f"no_frame:{c.name}"] == 1:
-                        summary.warn(f"{c.name}: frame {f} missing or corrupt; the view is skipped where it has no frame")
-                images.append(img)
-            res = pipe.process(f, t_us, images, cfg.use_cuffs)
-            for fl in res.flags:
+            images = _next_images(rig, iters, f, summary)
+            per = pipe.perceive(f, t_us, images)
+            for fl in per.flags:
                 summary.count(fl.split(":")[0])
-            b3, pose = res.blobs3d, res.pose
+            b3 = per.blobs3d
             if np.all(b3.views == 0):
                 summary.count("frames_without_3d")
             t = f / fps
-            for bl in res.blobs2d:
+            for bl in per.blobs2d:
                 w2d.write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
-            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *res.view_mask.tolist()])
-            wc.write([f, t, *res.cuffs3d.xyz.ravel()])
+            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *per.view_mask.tolist()])
+            wc.write([f, t, *per.cuffs3d.xyz.ravel(), *per.cuffs3d.views.tolist()])
+            kept_b3.append(b3)
+            kept_hints.append(pipe.hints_of(per.cuffs3d) if cfg.use_cuffs else np.full((4, 3), np.nan))
+            if overlays:
+                kept_rects.append([v.rect for v in per.views])
+                kept_blobs2d.append(per.blobs2d)
+            summary.frames = f + 1
+        # The subject's proportions, measured over the whole session (METHOD.md §5.2 asks
+        # for lengths from a height or from the data; offline we can use all of it).
+        if kept_b3:
+            pipe.pose.calibrate(np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None)
+        # Pass 2: the IK on every frame, and the exports.
+        iters = [iter_frames(p) for p in sources] if overlays else None
+        for f, b3 in enumerate(tqdm(kept_b3, desc="fit", unit="frame", disable=not cfg.progress, file=sys.stderr)):
+            pose = pipe.pose.process(b3, kept_hints[f] if cfg.use_cuffs else None)
+            for fl in pose.flags:
+                summary.count(fl.split(":")[0])
+            t = f / fps
             wj.write([f, t, *pose.joints.ravel()])
             wp.write([f, t, *pose.dofs])
             bvh.write_frame(pose.dofs)
             trc.write(pose.joints)
             all_joints.append(pose.joints)
             if overlays:
-                for c, img, v, bl, ow in zip(rig, images, res.views, res.blobs2d, overlays):
+                images = [next(it, None) for it in iters]
+                for c, img, rect, bl, ow in zip(rig, images, kept_rects[f], kept_blobs2d[f], overlays):
                     if img is not None:
-                        pic = draw_overlay(img, v.rect, bl, c.project(pose.joints))
+                        pic = draw_overlay(img, rect, bl, c.project(pose.joints))
                         ow.write(pic)
                         if f == n_frames // 2:
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
-            summary.frames = f + 1
     finally:
         for w in (w2d, w3d, wj, wp, wc):
             w.close()

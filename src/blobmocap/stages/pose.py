@@ -4,7 +4,8 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
 
 1. *Root* (§5.3). Body axis ∥ head blob - torso blob, tilted back by the lean that the
    neck pitch adds (``neck="length"``: the pitch comes from the blobs' distance,
-   low-passed over frames, nods taken forward; ``neck="axis"``: the seed's pitch 0).
+   low-passed over frames, nods taken forward; ``neck="axis"``: the seed's pitch 0;
+   ``neck="lean"``: a constant lean β0 measured over the session, below).
    Heading (pan, eq. 6): a weighted mean of forward cues perpendicular to the body axis:
    the feet line's normal with the left foot on the left (``feet_line_weight``,
    down-weighted when the feet are far apart, as in a stride, where the feet line runs
@@ -22,13 +23,18 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    through the blob and differ only in the distance along it; the cuff's distance up
    the forearm/shank is ``arm_hint_offset_m``/``leg_hint_offset_m``; for legs that
    correction needs the shank direction: the previous frame's, then a second pass with
-   this frame's). A hint alone (blob unseen) is used as the goal.
+   this frame's). A hint alone (blob unseen) is used as the goal. With ``hint_gate_m``, a
+   cuff whose distance from its blob is that much off the expected (blob distance +
+   cuff offset) is dropped (flag ``hint_rejected:<limb>``): e.g. a sleeve ring that
+   caught the shirt's body next to a hand held at the hip.
 3. *Limbs*. Swivel = the :class:`~blobmocap.body.ik.SwivelModel`'s characteristic
    angle; with hints it can be pulled towards the swivel the hint measures (the forearm
    direction fixes the elbow, the foot direction the knee's plane), by
-   ``hint_swivel_weight`` (default 0: on real mocap the hand is not rigid with the
-   forearm and the measured swivel did worse than the smooth model). Flexion from the
-   law of cosines, goals clamped onto the reachable shell.
+   ``hint_swivel_weight`` (``leg_hint_swivel_weight`` for the legs; default 0: with the
+   true blobs of real mocap the hand is not rigid with the forearm and the measured
+   swivel did worse than the smooth model; with image blobs a quarter of the way helps
+   the elbows, see :data:`IMAGE_SETTINGS`). Flexion from the law of cosines, goals
+   clamped onto the reachable shell.
 4. *Continuity*. The analytic solution is unique given swivel and heading, so continuity
    comes from theirs: angles are unwrapped to the previous frame's (lat/lon also across
    the pole, (lat, lon) ≡ (π - lat, lon + π)); the rotation vector to the nearest
@@ -42,9 +48,26 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    ``held:root``, ``held:heading``, ``held:<limb>``, ``neutral:<what>``,
    ``clamped:<limb>``, ``hint:<limb>``, ``hint_only:<limb>``, ``unconverged:<limb>``.
 
+The subject (``estimate_dims``, :class:`SubjectEstimate`, :func:`estimate_subject`). The
+stage is opened with prior dimensions (``BodyDims.from_height(H, ratios="mocap")`` for
+image data) and measures from the data, by robust statistics over frames: the cuffs'
+distance up the forearm/shank (|hand blob - cuff| - hand/2), the foot blob's distance
+from the ankle, the head's forward lean β0 against the vertical (``neck="lean"``: the
+trunk is upright on average, so the body axis is head - torso tilted back by the median
+lean; unlike "length", a head-torso distance that shrinks when raised sleeves lift the
+shirt's centroid is not read as a nod), and the shoulders' breadth and height and the
+arm length from where the wrists reach (:func:`fit_reach_sphere`). Online it estimates
+over its first ``estimate_frames`` frames (cheap statistics every ``estimate_every``
+frames, the arm fit every 4th time; ~2-3 ms on those frames) and then keeps the result;
+offline, :meth:`PoseStage.calibrate` runs two passes over the whole session first so
+that every frame is solved with the final estimate. Legs keep the prior's lengths: the
+hips' height and the leg length trade off against each other on straight-leg frames,
+and fitting them did not help (``bench/ik_replay.py``).
+
 ``Pose.joints`` is ``model.forward_kinematics(dofs)`` (tested equal to 1e-9 m), assembled
 from the solver's own points, which is cheaper. The per-frame path works in Python floats
-(see ``body/ik.py``); ``process()`` takes ~0.35-0.5 ms on the 2-core development machine.
+(see ``body/ik.py``); ``process()`` takes ~0.4-0.65 ms on the 2-core development machine
+(``bench/ik_replay.py`` prints it).
 """
 
 from __future__ import annotations
@@ -61,7 +84,15 @@ from blobmocap.body.model import BodyDims, rotation_matrix, standing_dofs
 from blobmocap.conventions import BLOB_INDEX, BLOBS, DOFS
 from blobmocap.types import Blobs3D, Pose
 
-__all__ = ["PoseConfig", "PoseStage", "SubjectEstimate", "estimate_subject", "solve_sequence"]
+__all__ = [
+    "IMAGE_SETTINGS",
+    "PoseConfig",
+    "PoseStage",
+    "SubjectEstimate",
+    "estimate_subject",
+    "fit_reach_sphere",
+    "solve_sequence",
+]
 
 _LEFT_FOOT, _RIGHT_FOOT = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 _TORSO, _HEAD = BLOB_INDEX["torso"], BLOB_INDEX["head"]
@@ -81,9 +112,11 @@ class PoseConfig:
     swivel : a :class:`~blobmocap.body.ik.SwivelModel`, or "fitted" (default: the smooth
         model of ``body/swivel_model.json`` when present, else the constant), "constant"
         (that file's fitted constants) or "zero" (all swivels 0).
-    neck : "length" (default; pitch from the head-torso distance, [our choice]) or
-        "axis" (pitch 0, body axis exactly ∥ head - torso, the seed's).
-    max_neck_pitch : rad, the largest pitch "length" reports.
+    neck : "length" (default; pitch from the head-torso distance, [our choice]),
+        "axis" (pitch 0, body axis exactly ∥ head - torso, the seed's) or "lean" (the
+        axis is head - torso tilted back by the head lean β0 that ``estimate_dims``
+        measures, 0 until measured; the pitch follows from β0 and the dims).
+    max_neck_pitch : rad, the largest pitch "length" and "lean" report.
     neck_memory : weight of the previous frame's (smoothed) head-torso distance in
         "length" mode (0 = none): near upright the pitch is the arccos of that distance,
         so a centimetre of blob noise would swing it by ~0.3 rad.
@@ -107,8 +140,25 @@ class PoseConfig:
     hint_weight : in [0, 1], the hint's share of a fused wrist/ankle.
     hint_swivel_weight : in [0, 1], how far the swivel is pulled from the model's towards
         the one the hint measures (0 = the model's, the seed's characteristic angle).
-    arm_hint_offset_m, leg_hint_offset_m : m >= 0, how far up the forearm/shank the cuff
-        hint lies from the wrist/ankle joint.
+    leg_hint_swivel_weight : in [0, 1] or None (= ``hint_swivel_weight``), the same for
+        the legs.
+    arm_hint_offset_m, leg_hint_offset_m : m >= 0 or None, how far up the forearm/shank
+        the cuff hint lies from the wrist/ankle joint. None: measured from the data when
+        ``estimate_dims`` (the leg's = the arm's), else 0.
+    hint_gate_m : m or None, drop a cuff hint whose distance from its blob is off the
+        expected by more than this (None: keep all).
+    estimate_torso_blob : estimate the torso blob's depth below the neck (shirt centroids).
+    estimate_dims : measure the subject from the data (module docstring), starting from
+        the dims given to :meth:`PoseStage.open`.
+    estimate_frames, estimate_every : the online warm-up (frames) and how often (frames)
+        the estimate is refreshed during it.
+    trunk_lean_rad : rad, the trunk's mean forward lean assumed by ``neck="lean"``.
+    fit_reach : with ``estimate_dims``, fit the shoulders and arm length (else only the
+        blob/cuff geometry and the lean are measured).
+    fit_sigma_m : m, the prior's standard deviation in that fit (shoulder breadth and
+        height, arm length).
+    torso_calib_frames, torso_min_frames : ``estimate_torso_blob``'s frames (see
+        :meth:`PoseStage._torso_below_neck`).
     max_iter, tol_rad : the limb solver's secant search (rad; 1e-7 rad moves an elbow
         by < 0.1 µm).
     """
@@ -124,6 +174,7 @@ class PoseConfig:
     heading_memory: float = 3.0
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
+    leg_hint_swivel_weight: float | None = None
     arm_hint_offset_m: float | None = None
     leg_hint_offset_m: float | None = None
     hint_gate_m: float | None = None
@@ -133,7 +184,7 @@ class PoseConfig:
     estimate_frames: int = 300
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
-    fit_sigma_m: float = 0.03
+    fit_sigma_m: float = 0.04
     estimate_every: int = 15
     torso_calib_frames: int = 300
     torso_min_frames: int = 15
@@ -162,8 +213,10 @@ class PoseConfig:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
-        for name in ("hint_weight", "hint_swivel_weight"):
+        for name in ("hint_weight", "hint_swivel_weight", "leg_hint_swivel_weight"):
             value = getattr(self, name)
+            if value is None and name == "leg_hint_swivel_weight":
+                continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
         if self.feet_line_soft_m is not None and not (self.feet_line_soft_m > 0):
@@ -177,9 +230,35 @@ class PoseConfig:
         if not (self.tol_rad > 0):
             raise ValueError(f"PoseConfig.tol_rad: expected > 0, got {self.tol_rad!r}")
 
+    @classmethod
+    def for_images(cls, **overrides) -> PoseConfig:
+        """The settings for blobs and cuffs measured in images (the runners'), see
+        :data:`IMAGE_SETTINGS`; ``overrides`` replace any of them."""
+        return cls(**{**IMAGE_SETTINGS, **overrides})
+
     def swivel_model(self) -> ik.SwivelModel:
         """The :class:`SwivelModel` this config names."""
         return self.swivel if isinstance(self.swivel, ik.SwivelModel) else ik.SwivelModel.default(self.swivel)
+
+
+#: :meth:`PoseConfig.for_images`: what differs from the defaults (which suit blobs at the
+#: model's own points, as the tests and ``bench/characteristic_angle.py`` make them) when
+#: blobs and cuffs come from images: the torso blob is a shirt's centroid, the subject's
+#: dimensions and where blobs and cuffs sit are measured from the session
+#: (``estimate_dims``), the body axis is head - torso tilted back by the measured head lean
+#: (``neck="lean"``: a blob distance that shrinks when the sleeves lift the shirt's
+#: centroid is not a nod), cuffs off their expected distance from the blob are dropped,
+#: and the arms' swivel is pulled a quarter of the way to the one the cuff measures.
+#: Chosen on the four clips of ``bench/accuracy.py`` and confirmed on six held-out clips
+#: (``bench/ik_replay.py``; the figures are in its docstring).
+IMAGE_SETTINGS: dict = {
+    "estimate_torso_blob": True,
+    "estimate_dims": True,
+    "neck": "lean",
+    "hint_gate_m": 0.04,
+    "hint_swivel_weight": 0.25,
+    "leg_hint_swivel_weight": 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -259,6 +338,7 @@ class PoseStage:
     def __init__(self) -> None:
         self.config = PoseConfig()
         self.dims: BodyDims | None = None
+        self.prior_dims: BodyDims | None = None
         self._swivel = ik.SwivelModel()
         self._reset_state()
 
@@ -316,6 +396,9 @@ class PoseStage:
         self._blob_across = [0.0, 0.0, est.foot_blob_m, est.foot_blob_m]
         self._hint_offset = [est.arm_hint_offset_m] * 2 + [est.leg_hint_offset_m] * 2
         self._hint_weight = [self.config.hint_weight] * 4
+        sw_arm = self.config.hint_swivel_weight
+        sw_leg = sw_arm if self.config.leg_hint_swivel_weight is None else self.config.leg_hint_swivel_weight
+        self._swivel_weight = [sw_arm] * 2 + [sw_leg] * 2
         # |blob - cuff| expected for a cuff hint on the limb (the gate's reference).
         self._hint_span = [est.hand_blob_m + est.arm_hint_offset_m] * 2 + [
             math.hypot(est.foot_blob_m, est.leg_hint_offset_m)
@@ -332,7 +415,7 @@ class PoseStage:
         self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": []}
         self._est_frames = 0
         self._est_limit: int | None = None
-        self._reach_from = self.config.estimate_frames // 2
+        self._reach_every = 4 * self.config.estimate_every  # online arm fits (0 = none)
         self._collect_only = False
         self._est_frozen = not self.config.estimate_dims
 
@@ -364,21 +447,19 @@ class PoseStage:
             self._reset_state()
             self._reset_estimation()
             self._est_limit = xyz.shape[0] + 1  # no warm-up limit: every frame counts
-            self._reach_from = self._est_limit  # no reach samples yet
+            self._reach_every = 0  # no arm fit yet
             self._run(xyz, hints)
-            first = estimate_subject(self._samples, self._prior_estimate(), self.config)
+            first = estimate_subject({**self._samples, "reach": []}, self._prior_estimate(), self.config)
             below = self._below if first.torso_below_neck_m is None else first.torso_below_neck_m
             first = dataclasses.replace(first, torso_below_neck_m=below)
-            # Pass 2: with those fixed, where the wrists and ankles reach → the dimensions.
+            # Pass 2: with those fixed, where the wrists reach → the arms' dimensions.
             self._set_estimate(first)
             self._reset_state()
             self._samples["reach"] = []
-            self._reach_from, self._est_frozen = 0, False
-            self._est_limit = xyz.shape[0] + 1
-            self._collect_only = True
+            self._collect_only, self._est_frozen = True, False
             self._run(xyz, hints)
             self._collect_only = False
-            self._set_estimate(estimate_subject(self._samples, first, self.config, reach_below=below))
+            self._set_estimate(estimate_subject(self._samples, first, self.config))
             self._est_frozen = True
         self._reset_state()
         return self._estimate
@@ -401,13 +482,10 @@ class PoseStage:
                 dist = math.sqrt((b[0] - h[0]) ** 2 + (b[1] - h[1]) ** 2 + (b[2] - h[2]) ** 2)
                 (hand if k < 2 else foot).append(dist)
 
-    def _update_estimate(self, final: bool = False) -> None:
-        """Online: the cheap estimates every ``estimate_every`` frames; at the end of the
-        warm-up also the dimensions, from the reach samples of its second half."""
-        below = None
-        if final:
-            below = self._below if self._estimate.torso_below_neck_m is None else self._estimate.torso_below_neck_m
-        self._set_estimate(estimate_subject(self._samples, self._prior_estimate(), self.config, reach_below=below))
+    def _update_estimate(self, with_reach: bool) -> None:
+        """Online: the estimates from the samples so far (the arms only ``with_reach``)."""
+        samples = self._samples if with_reach else {**self._samples, "reach": []}
+        self._set_estimate(estimate_subject(samples, self._prior_estimate(), self.config))
 
     def close(self) -> None:
         """Forget the previous pose (a later ``open`` starts afresh)."""
@@ -456,12 +534,11 @@ class PoseStage:
         if not self._est_frozen and not self._collect_only:
             self._collect(rows, hint_rows)
             self._est_frames += 1
-            limit = self._est_limit or self.config.estimate_frames
-            if self._est_frames >= limit:
-                self._update_estimate(final=True)
+            n, limit, every = self._est_frames, self._est_limit or self.config.estimate_frames, self.config.estimate_every
+            if n >= limit or n % every == 0:
+                self._update_estimate(with_reach=n >= limit or (self._reach_every > 0 and n % self._reach_every == 0))
+            if n >= limit:
                 self._est_frozen = True
-            elif self._est_frames % self.config.estimate_every == 0:
-                self._update_estimate()
 
         R, pelvis = self._solve_root(rows, hint_rows, dofs, flags)
         self._solve_limbs(xyz, hints, R, pelvis, dofs, flags)
@@ -514,7 +591,7 @@ class PoseStage:
             pitch = min(max(pitch, -cfg.max_neck_pitch), cfg.max_neck_pitch)
         else:
             pitch = beta = 0.0
-        if not self._est_frozen and self._x_prev is not None:
+        if not self._est_frozen and not self._collect_only and self._x_prev is not None:
             xp = self._x_prev
             hn = math.hypot(xp[0], xp[1])
             if hn > 0.5:
@@ -535,6 +612,10 @@ class PoseStage:
             for foot, hint in ((lf, hint_rows[2]), (rf, hint_rows[3])):
                 if _finite(foot) and _finite(hint):
                     toe = (foot[0] - hint[0], foot[1] - hint[1], foot[2] - hint[2])
+                    if cfg.hint_gate_m is not None and (
+                        abs(math.sqrt(toe[0] ** 2 + toe[1] ** 2 + toe[2] ** 2) - self._hint_span[2]) > cfg.hint_gate_m
+                    ):
+                        continue  # the cuff is not where a cuff on the shank would be
                     # A foot pointing along the body axis (toes down in a stride's swing)
                     # says little about the heading: weight by its projection's length.
                     along_axis = toe[0] * axis[0] + toe[1] * axis[1] + toe[2] * axis[2]
@@ -645,7 +726,7 @@ class PoseStage:
                     tol=cfg.tol_rad,
                 )
                 lower = limb.lower
-            if hint_ok and not self._est_frozen and self._est_frames >= self._reach_from:
+            if hint_ok and not self._est_frozen and self.config.fit_reach:
                 self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
             lat, lon, sw = limb.lat, limb.lon, limb.swivel
             if previous is not None:
@@ -678,7 +759,7 @@ class PoseStage:
             i, blob, hint, lower, 2.0 * self._tip_blob[i], weight=self._hint_weight[i], offset=offset
         )
         target = self._swivel.angle1
-        if cfg.hint_swivel_weight > 0:
+        if self._swivel_weight[i] > 0:
             target = self._hinted_swivel(i, goal, direction)
         return goal, self._l2[i], 0.0, target
 
@@ -694,7 +775,7 @@ class PoseStage:
             offset = ik._vadd(elbow, self._root[i], -1.0)
         else:
             offset = direction
-        weight = self.config.hint_swivel_weight
+        weight = self._swivel_weight[i]
         model = self._swivel.angle1
 
         def target(limb: int, d: tuple, e0: tuple, e90: tuple) -> float:
@@ -721,23 +802,25 @@ def fit_reach_sphere(
     free: tuple[int, ...],
     sigma: np.ndarray,
     *,
-    tau: float = 0.85,
+    shell: float = 0.03,
+    inside_weight: float = 0.02,
     scale: float = 0.02,
     iters: int = 30,
 ) -> tuple[np.ndarray, float]:
     """Where a limb's root sits and how long the limb is, from where its end has been.
 
-    points : (N, 3) m, the wrist (ankle) positions of the frames, in the frame of the root's
-        prior ``centre`` (3,) m. The end lies within ``L1 + L2`` of the root, on that sphere
-        when the limb is straight, which real limbs often are (arms hanging, the stance leg:
-        the 90th percentile of |end - root| is 0.95-1.0 of L1 + L2 on every walk, wave and
-        bow of shared/data; runs ~0.8-0.9).
+    points : (N, 3) m, the wrist (ankle) positions of the frames, in the frame of the
+        root's prior ``centre`` (3,) m. The end lies within L1 + L2 of the root, on that
+        sphere when the limb is straight, which real limbs often are (arms hanging, the
+        stance leg: the 90th percentile of |end - root| is 0.95-1.0 of L1 + L2 on every
+        walk, wave and bow of shared/data; runs 0.8-0.9).
     radius : m, the prior L1 + L2.  free : indices of the centre's coordinates to fit.
     sigma : (len(free) + 1,) m, the prior's standard deviations (centre coords, radius).
-    tau : the expectile of |end - root| - radius that is zero: an asymmetric least squares
-        (residuals outside the sphere weigh tau, inside 1 - tau), smooth and robust enough.
+    shell : m. Least squares of |end - root| - radius over the ends on the shell: points
+        more than ``shell`` inside the current sphere (bent limbs, which say nothing about
+        the shell) weigh ``inside_weight``, the others 1 (re-weighted each iteration).
     scale : m, the typical residual, relating the data term to the prior's.
-    Returns centre (3,) and radius: a Gauss-Newton MAP fit, the prior as Gaussian.
+    Returns centre (3,) and radius: a Gauss-Newton MAP fit with the prior as a Gaussian.
     """
     p = np.asarray(points, dtype=np.float64)
     c = np.array(centre, dtype=np.float64)
@@ -750,10 +833,11 @@ def fit_reach_sphere(
         d = p - c
         n = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
         res = n - x[-1]
-        w = np.where(res > 0.0, tau, 1.0 - tau)
+        w = np.where(res > -shell, 1.0, inside_weight)
         jac = np.hstack([-(d / n[:, None])[:, idx], -np.ones((len(p), 1))])
-        h = (jac * w[:, None]).T @ jac / len(p) + np.diag(prior)
-        g = (jac * w[:, None]).T @ res / len(p) + prior * (x - x0)
+        wsum = w.sum()
+        h = (jac * w[:, None]).T @ jac / wsum + np.diag(prior)
+        g = (jac * w[:, None]).T @ res / wsum + prior * (x - x0)
         step = np.linalg.solve(h, -g)
         x = x + step
         if np.max(np.abs(step)) < 1e-7:
@@ -762,28 +846,37 @@ def fit_reach_sphere(
     return c, float(x[-1])
 
 
-def estimate_subject(
-    samples: dict[str, np.ndarray],
-    prior: SubjectEstimate,
-    config: PoseConfig,
-    reach_below: float | None = None,
-) -> SubjectEstimate:
-    """The subject's blob/cuff geometry and dimensions from per-frame samples.
+def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: PoseConfig) -> SubjectEstimate:
+    """The subject's blob/cuff geometry, head lean and arm dimensions from per-frame samples.
 
-    samples : what :class:`PoseStage` collects per frame (m): ``"hand"`` the distances
-        |hand blob - wrist cuff| of both arms, ``"foot"`` |foot blob - ankle cuff| of both
-        legs, pooled left and right (the model is symmetric).
-    prior : the estimate without data (:meth:`SubjectEstimate.from_prior`).
+    samples : what :class:`PoseStage` collects per frame: ``"hand"`` the distances
+        |hand blob - wrist cuff| (m) of both arms, ``"foot"`` |foot blob - ankle cuff| of
+        both legs (left and right pooled: the model is symmetric), ``"lean"`` the forward
+        lean (rad) of head blob - torso blob from the world vertical, ``"reach"`` rows
+        (limb, x, y, z) of the wrist/ankle goals, m body frame relative to the pelvis.
+    prior : the estimate without data (:meth:`SubjectEstimate.from_prior`); its dims are
+        the prior of the fit.
     Returns a :class:`SubjectEstimate`; a quantity with fewer than 15 samples keeps its
     prior.
 
-    Cuff offsets (unless fixed in the config): the cuff lies on the forearm behind the
-    wrist and the hand blob beyond it, so median |hand - cuff| = hand/2 + offset. The hand
-    (wrist → hand tip, 0.103 H in real skeletons, 1-2 mm between them) is the best-known
-    length of the body, so offset = median |hand - cuff| - hand/2. The ankle's cuff
-    comes from the same ring (``Track2DConfig.cuff_radius_px``) in the same views: the
-    same offset. Foot blob: with the cuff ``offset`` up the shank and the blob at a right
-    angle to it, |foot - cuff|² = foot_blob² + offset².
+    * Cuff offsets (unless fixed in the config). The cuff lies on the forearm behind the
+      wrist and the hand blob beyond it, so median |hand - cuff| = hand/2 + offset. The
+      hand's length is among the steadiest proportions (about ±5 % between adults, so
+      ±0.5 cm on hand/2; the retargeted clips of shared/data all place the hand tip at
+      0.108 of the skeleton's own size, so their 2 mm spread says nothing more): offset
+      = median |hand - cuff| - hand/2. The ankle
+      cuff comes from the same ring (``Track2DConfig.cuff_radius_px``, so the same metres
+      at the same camera distance): the same offset, unless the config fixes it.
+    * Foot blob: with the cuff ``offset`` up the shank and the blob at a right angle to
+      it, |foot - cuff|² = foot_blob² + offset².
+    * Head lean ``β0`` (``neck="lean"``): the body axis is head - torso tilted back by β0,
+      the head's forward offset from the trunk (a forward head, a shirt centroid off the
+      spine). Over a session the trunk is on average upright (median trunk lean on the
+      walks, waves and gestures of shared/data -2° to +4°): β0 = median forward lean of
+      head - torso from the vertical - ``config.trunk_lean_rad``.
+    * Arms (``config.fit_reach``): :func:`fit_reach_sphere` of the wrist goals about the
+      shoulder, fitting the shoulders' breadth and height and the arm's length
+      (upper arm + forearm, split in the prior's ratio), prior sd ``config.fit_sigma_m``.
     """
     d = prior.dims
     hand = np.asarray(samples.get("hand", ()), dtype=np.float64)
@@ -801,55 +894,27 @@ def estimate_subject(
     head_lean = prior.head_lean_rad
     if lean.size >= _MIN_SAMPLES:
         head_lean = float(np.median(lean)) - config.trunk_lean_rad
-    below = prior.torso_below_neck_m
     reach = np.asarray(samples.get("reach", ()), dtype=np.float64).reshape(-1, 4)
+    arms = reach[reach[:, 0] < 2]
     dims = d
-    if config.fit_reach and reach_below is not None and reach.shape[0] >= 2 * _MIN_SAMPLES:
-        dims, below = _fit_dims(reach, d, reach_below, config)
-    n = int(max(hand.size, foot.size) // 2)
-    return SubjectEstimate(dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, below, head_lean, n)
-
-
-def _fit_dims(reach: np.ndarray, d: BodyDims, below: float, config: PoseConfig) -> tuple[BodyDims, float]:
-    """Limb lengths, shoulder place and torso-blob depth from the wrists and ankles.
-
-    reach : (N, 4) rows (limb index, goal x, y, z), body frame relative to the pelvis,
-    solved with ``d`` and ``below``. Legs first: the hips' height (the pelvis's, that is:
-    the torso blob's depth) and the leg length; then the shoulders' height and breadth and
-    the arm length in the corrected frame. Right limbs are mirrored onto the left.
-    Each length is split into its two links by the prior's ratio.
-    """
-    limb = reach[:, 0].astype(int)
-    pts = reach[:, 1:].copy()
-    pts[limb % 2 == 1, 1] *= -1.0  # right → left
-    legs, arms = pts[limb >= 2], pts[limb < 2]
-    s = config.fit_sigma_m
-    leg0 = d.thigh + d.shank
-    arm0 = d.upper_arm + d.forearm
-    dz, leg = 0.0, leg0
-    import os
-    mode = os.environ.get("FITMODE", "both")
-    if len(legs) >= _MIN_SAMPLES and mode in ("both", "legs"):
-        c, leg = fit_reach_sphere(legs, np.array([0.0, d.hip_half_width, 0.0]), leg0, (2,), np.array([2 * s, 0.5 * s]))
-        dz = float(c[2])
-    sh, sw, arm = d.shoulder_height, d.shoulder_half_width, arm0
-    if len(arms) >= _MIN_SAMPLES and mode in ("both", "arms"):
-        arms = arms - np.array([0.0, 0.0, dz])  # in the frame of the corrected pelvis
+    if config.fit_reach and len(arms) >= 2 * _MIN_SAMPLES:
+        pts = arms[:, 1:].copy()
+        pts[arms[:, 0] == 1, 1] *= -1.0  # the right arm mirrored onto the left
+        arm0 = d.upper_arm + d.forearm
+        s = config.fit_sigma_m
         c, arm = fit_reach_sphere(
-            arms, np.array([0.0, d.shoulder_half_width, d.shoulder_height]), arm0, (1, 2), np.array([s, s, s])
+            pts, np.array([0.0, d.shoulder_half_width, d.shoulder_height]), arm0, (1, 2), np.array([s, s, s])
         )
-        sw, sh = max(float(c[1]), 0.02), float(c[2])
-    k_leg, k_arm = leg / leg0, arm / arm0
-    new = dataclasses.replace(
-        d,
-        thigh=d.thigh * k_leg,
-        shank=d.shank * k_leg,
-        upper_arm=d.upper_arm * k_arm,
-        forearm=d.forearm * k_arm,
-        shoulder_half_width=sw,
-        shoulder_height=sh,
-    )
-    return new, below + dz
+        k = min(max(arm / arm0, 0.7), 1.3)
+        dims = dataclasses.replace(
+            d,
+            upper_arm=d.upper_arm * k,
+            forearm=d.forearm * k,
+            shoulder_half_width=min(max(float(c[1]), 0.3 * d.shoulder_half_width), 2.0 * d.shoulder_half_width),
+            shoulder_height=min(max(float(c[2]), 0.5 * d.neck_height), 1.3 * d.neck_height),
+        )
+    n = int(max(hand.size, foot.size, lean.size) // 2)
+    return SubjectEstimate(dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n)
 
 
 def solve_sequence(
