@@ -57,7 +57,11 @@ class AssociateConfig:
     support_px: float = 10.0  # a candidate within this of a projection supports it (px)
     min_sep_m: float = 0.08  # two hands (feet) are at least this far apart
     track_gate_m: float = 0.35  # a point farther than this from a prediction is not it
-    flip_frames: int = 8
+    flip_frames: int = 15
+    flip_lateral_m: float = 0.10  # the left foot this far on the right contradicts the facing
+    ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
+    side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
+    grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
     n_min: int = 6
 
 
@@ -311,6 +315,8 @@ class Associate:
     def _facing_from(self, feet, r: _Rays) -> np.ndarray:
         dirs = []
         for X, support in feet:
+            if X[2] > self.cfg.grounded_m * self.scale:
+                continue  # a foot in the air (a kick, a swing) points anywhere
             rows = [r.row[v, k] for v, k in support.items()]
             rows = [i for i in rows if np.isfinite(r.cuff_d[i, 0])]
             if len(rows) < 2:
@@ -337,6 +343,12 @@ class Associate:
                 swap = _d(X0, P[1]) + _d(X1, P[0])
                 if np.isfinite(min(keep, swap)):
                     result = swap < keep
+                    if name == "feet" and np.all(np.isfinite(facing)) and abs(keep - swap) < self.cfg.ambiguous_m:
+                        # Feet passing each other: the prediction cannot tell them apart,
+                        # but the left foot stays on the subject's left (hip width apart).
+                        lateral = float((X0 - X1) @ np.cross([0.0, 0.0, 1.0], facing))
+                        if abs(lateral) > self.cfg.side_margin_m:
+                            result = lateral < 0
                     return self._standing_check(found, facing, name, flags, result)
             else:
                 X0 = found[0][0]
@@ -356,8 +368,12 @@ class Associate:
         if name != "feet" or not np.all(np.isfinite(facing)):
             return swap
         L, R = (found[1][0], found[0][0]) if swap else (found[0][0], found[1][0])
+        if max(L[2], R[2]) > self.cfg.grounded_m * self.scale:
+            return swap  # judge the sides only with both feet on the floor
         left = np.cross([0.0, 0.0, 1.0], facing)
-        self._disagree = self._disagree + 1 if (L - R) @ left < -0.03 else 0
+        # only a clear contradiction counts: in a stride the feet are fore and aft, and
+        # their sideways order says little
+        self._disagree = self._disagree + 1 if (L - R) @ left < -self.cfg.flip_lateral_m * self.scale else 0
         if self._disagree >= self.cfg.flip_frames:
             self._disagree = 0
             flags.append("flip:feet")

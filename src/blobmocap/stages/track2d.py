@@ -69,6 +69,9 @@ class Track2DConfig:
     #: around the last one falls back to the whole frame; None: always the whole frame.
     window_px: int | None = 12
     trunk_open_px: int = 0  # opening at the low resolution to drop the sleeves; 0 = off (measured: no gain)
+    #: "numba": the per-pixel work in compiled kernels (stages/_kernels.py); "numpy": the
+    #: same decisions with numpy and OpenCV calls (the reference; the outputs are equal).
+    kernel: str = "numba"
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,105 @@ class _Part:
         return m
 
 
+def _torso_numpy(cls: np.ndarray, tr: "Track2D") -> tuple[int, float, float]:
+    """§3 step 2 on roi classes ``cls``: (count, mean column, mean row) of the shirt
+    pixels among every 2nd pixel, in that subsampled grid's px (after the trunk opening
+    when configured)."""
+    low = np.ascontiguousarray(cls[::2, ::2] == SHIRT).view(np.uint8)
+    shirt = low
+    if tr._trunk_kernel is not None:
+        shirt = cv2.morphologyEx(low, cv2.MORPH_OPEN, tr._trunk_kernel)
+        if not shirt.any():
+            shirt = low
+    n = cv2.countNonZero(shirt)
+    if not n:
+        return 0, 0.0, 0.0
+    mu, mv = cv2.mean(tr._grid[: shirt.shape[0], : shirt.shape[1]], mask=shirt)[:2]
+    return n, mu, mv
+
+
+class _NumpyPixels:
+    """The pixel work of one frame's rectangle with numpy and OpenCV (the reference path).
+
+    cls : (h, w) int8 roi classes (COLOR_CLASSES index, -1 = unknown or background).
+    """
+
+    __slots__ = ("tr", "cls", "shape", "_masks")
+
+    def __init__(self, tr: "Track2D", cls: np.ndarray) -> None:
+        self.tr, self.cls, self.shape = tr, cls, cls.shape
+        self._masks: dict[int, np.ndarray] = {}
+
+    def mask(self, klass: int) -> np.ndarray:
+        m = self._masks.get(klass)
+        if m is None:
+            m = self._masks[klass] = self.cls == klass
+        return m
+
+    def torso(self) -> tuple[int, float, float]:
+        return _torso_numpy(self.cls, self.tr)
+
+    def components(self, klass: int):
+        """The 8-connected regions of class ``klass``: (ox, oy, labels, stats, centroids)
+        as cv2.connectedComponentsWithStats gives them for the box of the class's pixels at
+        roi px (ox, oy) (labels and centroids in box px), or None (no such pixel).
+        Labelling costs about 6 ns a pixel with statistics: label that box only."""
+        u8 = self.mask(klass).view(np.uint8)
+        ox, oy, bw, bh = cv2.boundingRect(u8)
+        if bw == 0:
+            return None
+        _, comp, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
+            u8[oy : oy + bh, ox : ox + bw], 8, cv2.CV_32S, cv2.CCL_GRANA
+        )
+        return ox, oy, comp, stats, cents
+
+    def ring(self, part: _Part, klass: int, win) -> tuple[int, float, float]:
+        """(count, mean column, mean row) roi px of the class-``klass`` pixels in roi
+        window ``win`` that the cuff element's dilation of ``part`` reaches."""
+        wx0, wy0, wx1, wy1 = win
+        ring = cv2.dilate(part.mask(wx0, wy0, wx1, wy1), self.tr._cuff_kernel)
+        ring &= self.mask(klass)[wy0:wy1, wx0:wx1].view(np.uint8)
+        n = cv2.countNonZero(ring)
+        if n == 0:
+            return 0, 0.0, 0.0
+        mu, mv = cv2.mean(self.tr._grid[wy0:wy1, wx0:wx1], mask=ring)[:2]
+        return n, mu, mv
+
+
+class _NumbaPixels:
+    """The same work as _NumpyPixels with the kernels of stages/_kernels.py, on the
+    window's classes ``cls`` ((H, W) int8) and the rectangle ``roi`` (x0, y0, x1, y1) in
+    it; every result is in roi px as there."""
+
+    __slots__ = ("tr", "cls", "roi", "shape")
+
+    def __init__(self, tr: "Track2D", cls: np.ndarray, roi) -> None:
+        self.tr, self.cls, self.roi = tr, cls, roi
+        self.shape = (roi[3] - roi[1], roi[2] - roi[0])
+
+    def torso(self) -> tuple[int, float, float]:
+        x0, y0, x1, y1 = self.roi
+        if self.tr._trunk_kernel is not None:
+            return _torso_numpy(self.cls[y0:y1, x0:x1], self.tr)
+        return self.tr._k.low_res_mean(self.cls, x0, y0, x1, y1, SHIRT)
+
+    def components(self, klass: int):
+        x0, y0, x1, y1 = self.roi
+        ox, oy, bw, _, _, comp, stats, cents = self.tr._k.class_components(self.cls, x0, y0, x1, y1, klass)
+        return None if bw == 0 else (ox, oy, comp, stats, cents)
+
+    def ring(self, part: _Part, klass: int, win) -> tuple[int, float, float]:
+        wx0, wy0, wx1, wy1 = win
+        if part.ys is None:
+            labels, label, (ox, oy) = part.comp, part.label, part.origin
+        else:  # a k-means share: its pixels as a label image of the window
+            labels = part.mask(wx0, wy0, wx1, wy1).astype(np.int32)
+            label, ox, oy = 1, wx0, wy0
+        tr = self.tr
+        return tr._k.ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, self.cls, self.roi[0], self.roi[1],
+                               klass, tr._span_lo, tr._span_hi)
+
+
 class Track2D:
     """The 2DPM stage for one camera: ``open`` once, ``process`` each frame.
 
@@ -207,8 +309,53 @@ class Track2D:
         yy, xx = np.mgrid[0 : self.int_h, 0 : self.int_w]
         self._grid = np.dstack([xx, yy]).astype(np.float32)
         self.windowed = 0  # frames whose foreground came from the window (diagnostics)
+        if config.kernel not in ("numba", "numpy"):
+            raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
+        self._numba = config.kernel == "numba"
+        if self._numba:
+            self._setup_kernels()
         self._open = True
         return self
+
+    def _setup_kernels(self) -> None:
+        """The numba path's constants (the background model's and the LUT's arrays, the
+        cuff element as one column span per row) and a call of every kernel on a tiny
+        input, so that compilation (or loading from numba's cache) happens here and not
+        on the first frame."""
+        from blobmocap.background import OPEN_PX, SHADOW_CHROMA_TOL, SHADOW_RATIO  # noqa: PLC0415
+        from blobmocap.stages import _kernels  # noqa: PLC0415
+
+        bg, lut = self.bg, self.lut
+        self._k = _kernels
+        table = _kernels.lut_table(lut.table, int(lut.bits))
+        # the arguments of body_window after (image, factor, window)
+        self._bg_args = (
+            _kernels.model_bytes(bg._mean_u8, bg._pre_thr),
+            bg._pixels, int(bg.sigma.shape[1]), bool(bg._pre_ok),
+            SHADOW_RATIO is not None,
+            np.float32(SHADOW_RATIO[0] if SHADOW_RATIO is not None else 0.0),
+            np.float32(SHADOW_RATIO[1] if SHADOW_RATIO is not None else 0.0),
+            np.float32(SHADOW_CHROMA_TOL * SHADOW_CHROMA_TOL),
+            int(OPEN_PX), float(self._gap), table, int(lut.bits), np.ascontiguousarray(self._remap),
+            not self._identity,
+        )
+        # the cuff element (an ellipse: one run of columns per row), as column offsets
+        # from its centre per row; an empty row gets lo > hi
+        self._span_lo = np.ones(len(self._cuff_kernel), np.int64)
+        self._span_hi = np.zeros(len(self._cuff_kernel), np.int64)
+        for i, row in enumerate(self._cuff_kernel):
+            on = np.flatnonzero(row)
+            if on.size:
+                if on.size != on[-1] - on[0] + 1:
+                    raise ValueError("cuff element: expected one run of columns per row")
+                self._span_lo[i], self._span_hi[i] = on[0] - self._cuff_r, on[-1] - self._cuff_r
+        # warm-up: the same argument types as in process (C-contiguous arrays, ints, bools)
+        f = self._crop_factor or 1
+        tiny = np.zeros((f, 3 * f), np.uint8)
+        cls, _, _ = _kernels.find_body(tiny, f, 0, 0, 1, 1, *self._bg_args)
+        _kernels.class_components(cls, 0, 0, 1, 1, 0)
+        _kernels.low_res_mean(cls, 0, 0, 1, 1, 0)
+        _kernels.ring_mean(np.zeros((1, 1), np.int32), 1, 0, 0, 0, 0, 1, 1, cls, 0, 0, 0, self._span_lo, self._span_hi)
 
     def close(self) -> None:
         self._open = False
@@ -233,9 +380,9 @@ class Track2D:
         return Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None)
 
     def _find_body(self, image: np.ndarray):
-        """§3 step 1: (small, fg, (ox, oy), rect) — the internal-resolution image and
-        foreground mask of a window at (ox, oy) (or the whole frame), and the foreground
-        rectangle in internal px (None: no person)."""
+        """§3 step 1: (pixels, (ox, oy), rect) — the pixels of a window at (ox, oy) (or
+        the whole frame; see _body_in), and the foreground rectangle in internal px
+        (None: no person)."""
         if self._rect is not None and self._margin is not None:
             x0, y0, x1, y1 = self._rect
             m = self._margin
@@ -253,24 +400,44 @@ class Track2D:
         rectangle within ``self._edge`` of an edge of the window that is not the image's
         (a region outside could then join the body). Otherwise the result is the
         whole frame's, unless a region other than the body, larger than it or reaching out
-        of the window and back towards it, lies outside the window."""
-        from blobmocap.background import bounding_rect, foreground_mask  # noqa: PLC0415
+        of the window and back towards it, lies outside the window.
 
+        Returns (pixels, (wx0, wy0), rect): the numpy path's pixels are (small, fg), the
+        window's image and foreground mask; the numba path's the window's classes
+        ((h, w) int8, -1 where not foreground)."""
         full = win is None
         wx0, wy0, wx1, wy1 = (0, 0, self.int_w, self.int_h) if full else win
-        f = self._crop_factor
-        if f:
-            src = image if full else image[wy0 * f : wy1 * f, wx0 * f : wx1 * f]
-            small = cv2.resize(src, (wx1 - wx0, wy1 - wy0), interpolation=cv2.INTER_AREA)
+        if self._numba:
+            f = self._crop_factor
+            src = image
+            if not f:
+                src = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
+            if not src.flags.c_contiguous:
+                src = np.ascontiguousarray(src)
+            k = self._k
+            src = src.reshape(src.shape[0], -1)  # a row's pixels side by side (a view)
+            cls, (x0, y0, x1, y1), _ = k.find_body(src, f or 1, wx0, wy0, wx1, wy1, *self._bg_args)
+            if x1 == 0:
+                return None if not full else (cls, (0, 0), None)
+            pixels = cls
         else:
-            small = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
-            if not full:
-                small = small[wy0:wy1, wx0:wx1]
-        fg = foreground_mask(self.bg, small, window=None if full else win)
-        rect = bounding_rect(fg, gap_px=self._gap)
-        if rect is None:
-            return None if not full else (small, fg, (0, 0), None)
-        x0, y0, x1, y1 = rect[0] + wx0, rect[1] + wy0, rect[2] + wx0, rect[3] + wy0
+            from blobmocap.background import bounding_rect, foreground_mask  # noqa: PLC0415
+
+            f = self._crop_factor
+            if f:
+                src = image if full else image[wy0 * f : wy1 * f, wx0 * f : wx1 * f]
+                small = cv2.resize(src, (wx1 - wx0, wy1 - wy0), interpolation=cv2.INTER_AREA)
+            else:
+                small = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
+                if not full:
+                    small = small[wy0:wy1, wx0:wx1]
+            fg = foreground_mask(self.bg, small, window=None if full else win)
+            rect = bounding_rect(fg, gap_px=self._gap)
+            if rect is None:
+                return None if not full else ((small, fg), (0, 0), None)
+            x0, y0, x1, y1 = rect
+            pixels = (small, fg)
+        x0, y0, x1, y1 = x0 + wx0, y0 + wy0, x1 + wx0, y1 + wy0
         if not full:
             e = self._edge
             if (
@@ -280,7 +447,7 @@ class Track2D:
                 or (wy1 < self.int_h and wy1 - y1 <= e)
             ):
                 return None
-        return small, fg, (wx0, wy0), (x0, y0, x1, y1)
+        return pixels, (wx0, wy0), (x0, y0, x1, y1)
 
     def process(self, frame: int, t_us: int, image: np.ndarray | None, prior_uv: np.ndarray | None = None) -> Tracked2D:
         """Track the blobs in one full-resolution BGR image (None = no frame).
@@ -295,19 +462,21 @@ class Track2D:
             return self._empty(frame, t_us, ("no_frame",))
         if image.shape[:2] != (self.full_h, self.full_w):
             raise ValueError(f"image: expected {(self.full_h, self.full_w)} px, got {image.shape[:2]}")
-        small, fg, (ox, oy), rect = self._find_body(image)
+        pixels, (ox, oy), rect = self._find_body(image)
         if rect is None:
             self.reset()
             return self._empty(frame, t_us, ("no_person",))
         self._rect = rect
         x0, y0, x1, y1 = rect  # bounding_rect's x1, y1 are exclusive
-        roi = small[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
-        cls = self.lut.identify(roi)
-        if not self._identity:
-            cls = self._remap[cls.astype(np.intp) + 1]
-        np.copyto(cls, -1, where=~fg[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
-        shirt_px = cls == SHIRT
-        masks = {SHIRT: shirt_px}
+        if self._numba:
+            px = _NumbaPixels(self, pixels, (x0 - ox, y0 - oy, x1 - ox, y1 - oy))
+        else:
+            small, fg = pixels
+            cls = self.lut.identify(small[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
+            if not self._identity:
+                cls = self._remap[cls.astype(np.intp) + 1]
+            np.copyto(cls, -1, where=~fg[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
+            px = _NumpyPixels(self, cls)
 
         uv = np.full((nb, 2), np.nan)
         count = np.zeros(nb, np.int64)
@@ -316,15 +485,8 @@ class Track2D:
         # (2) low resolution: torso centroid from every 2nd pixel (the seed's rough pass).
         # The long sleeves are shirt too and would pull the centroid towards the arms;
         # an opening wider than a sleeve (but narrower than the trunk) removes them.
-        low = np.ascontiguousarray(shirt_px[::2, ::2]).view(np.uint8)
-        shirt = low
-        if self._trunk_kernel is not None:
-            shirt = cv2.morphologyEx(low, cv2.MORPH_OPEN, self._trunk_kernel)
-            if not shirt.any():
-                shirt = low
-        n_shirt = cv2.countNonZero(shirt)
+        n_shirt, mu, mv = px.torso()
         if n_shirt:
-            mu, mv = cv2.mean(self._grid[: shirt.shape[0], : shirt.shape[1]], mask=shirt)[:2]
             uv[BLOB_INDEX["torso"]] = (mu * 2 + x0, mv * 2 + y0)
             count[BLOB_INDEX["torso"]] = n_shirt * 4
 
@@ -338,7 +500,7 @@ class Track2D:
         assigned: dict[int, _Part] = {}  # blob → its pixels
         regions: dict[int, list[_Part]] = {}
         for klass, blob_ids in ((SKIN, _SKIN_BLOBS), (SOCKS, _SOCK_BLOBS)):
-            regions[klass] = self._group(cls == klass, blob_ids, pred, (x0, y0, x1, y1), uv, count, assigned, flags)
+            regions[klass] = self._group(px.components(klass), blob_ids, pred, (x0, y0, x1, y1), uv, count, assigned, flags)
 
         # tracking failure checks: implausible jump from the prediction
         step = uv[_LIMB_HEAD] - pred[_LIMB_HEAD]
@@ -350,16 +512,11 @@ class Track2D:
                 count[b] = 0
                 assigned.pop(int(b), None)
 
-        def cuff_mask(klass: int) -> np.ndarray:
-            if klass not in masks:
-                masks[klass] = cls == klass
-            return masks[klass]
-
         cuffs_uv = np.full((4, 2), np.nan)
         cuffs_count = np.zeros(4, np.int64)
         for k, (b, klass) in enumerate(zip(_CUFF_OF, _CUFF_CLASS)):
             if np.isfinite(uv[b, 0]) and b in assigned:
-                cuffs_uv[k], cuffs_count[k] = self._cuff(assigned[b], cuff_mask(klass), (x0, y0))
+                cuffs_uv[k], cuffs_count[k] = self._cuff(assigned[b], px, klass, (x0, y0))
 
         self._update_state(uv, count)
 
@@ -368,8 +525,8 @@ class Track2D:
         blobs = Blobs2D(frame, t_us, self.name, uv_full, count, rel, tuple(flags))
         s = 1 / self.scale
         rect_full = (int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s))
-        hands = self._candidates(regions[SKIN], lambda: cuff_mask(SHIRT), (x0, y0), exclude=BLOB_INDEX["head"])
-        feet = self._candidates(regions[SOCKS], lambda: cuff_mask(TROUSERS), (x0, y0))
+        hands = self._candidates(regions[SKIN], px, SHIRT, (x0, y0), exclude=BLOB_INDEX["head"])
+        feet = self._candidates(regions[SOCKS], px, TROUSERS, (x0, y0))
         return Tracked2D(blobs, self._to_full(cuffs_uv), cuffs_count, rect_full, hands, feet)
 
     def _update_state(self, uv: np.ndarray, count: np.ndarray) -> None:
@@ -391,36 +548,31 @@ class Track2D:
                 usual[b] = 0.8 * usual[b] + 0.2 * n if math.isfinite(usual[b]) else float(n)
         self.prev, self.vel, self.usual_area = np.array(prev), np.array(vel), np.array(usual)
 
-    def _cuff(self, part: _Part, klass_px: np.ndarray, origin) -> tuple[np.ndarray, int]:
-        """The cuff point of one part: the centroid of the cuff-class pixels (``klass_px``,
-        roi bool) within ``cuff_radius_px`` of the part, internal px (NaN with fewer than
-        two), and their count. Computed on the part's box grown by the radius."""
+    def _cuff(self, part: _Part, px, klass: int, origin) -> tuple[np.ndarray, int]:
+        """The cuff point of one part: the centroid of the pixels of class ``klass`` within
+        ``cuff_radius_px`` of the part, internal px (NaN with fewer than two), and their
+        count. Computed on the part's box grown by the radius."""
         if part.cuff is None:
             x0, y0 = origin
             r = self._cuff_r
             bx0, by0, bx1, by1 = part.box
-            h, w = klass_px.shape
-            wx0, wy0, wx1, wy1 = max(bx0 - r, 0), max(by0 - r, 0), min(bx1 + r, w), min(by1 + r, h)
-            m = part.mask(wx0, wy0, wx1, wy1)
-            ring = cv2.dilate(m, self._cuff_kernel)
-            ring &= klass_px[wy0:wy1, wx0:wx1].view(np.uint8)
-            n = cv2.countNonZero(ring)
+            h, w = px.shape
+            win = (max(bx0 - r, 0), max(by0 - r, 0), min(bx1 + r, w), min(by1 + r, h))
+            n, mu, mv = px.ring(part, klass, win)  # roi px
             if n >= 2:
-                mu, mv = cv2.mean(self._grid[wy0:wy1, wx0:wx1], mask=ring)[:2]  # roi px
                 part.cuff = (np.array([mu + x0, mv + y0]), n)
             else:
                 part.cuff = (np.array([np.nan, np.nan]), 0)
         return part.cuff
 
-    def _candidates(self, seen, klass_px, origin, exclude: int = -1) -> Candidates:
+    def _candidates(self, seen, px, klass: int, origin, exclude: int = -1) -> Candidates:
         """Candidates from the parts ``_group`` saw: the largest four of n_min pixels or
-        more (ties in the order seen); ``klass_px()`` gives the cuff-class pixels."""
+        more (ties in the order seen), with cuff points of class ``klass``."""
         keep = [p for p in seen if p.blob != exclude and p.count >= self.cfg.n_min]
         if not keep:
             return Candidates.empty()
         keep.sort(key=lambda p: -p.count)
         keep = keep[:4]
-        px = klass_px()
         n = len(keep)
         uv = np.empty((n, 2))
         cuv = np.empty((n, 2))
@@ -431,11 +583,14 @@ class Track2D:
             uv[i] = p.uv
             cnt[i] = p.count
             lab[i] = p.blob
-            cuv[i], ccnt[i] = self._cuff(p, px, origin)
+            cuv[i], ccnt[i] = self._cuff(p, px, klass, origin)
         return Candidates(self._to_full(uv), cnt, self._to_full(cuv), ccnt, lab)
 
-    def _group(self, mask, blob_ids, pred, rect, uv, count, assigned, flags):
+    def _group(self, components, blob_ids, pred, rect, uv, count, assigned, flags):
         """Assign the connected regions of one colour class to ``blob_ids``.
+
+        components : the class's regions, as ``_NumpyPixels.components`` gives them (None:
+            no pixel of the class).
 
         1. Each tracked blob (finite prediction) claims the nearest region within the
            gate (distance from the region's edge).
@@ -449,16 +604,10 @@ class Track2D:
         Returns every region and k-means share seen (unclaimed regions first), for the
         candidates.
         """
-        x0, y0, x1, y1 = rect
-        # Labelling costs about 6 ns a pixel with statistics: label the box of the class's
-        # pixels only (comp is then that box's; _Part boxes are in roi px).
-        u8 = mask.view(np.uint8)
-        ox, oy, bw, bh = cv2.boundingRect(u8)
-        if bw == 0:
+        if components is None:
             return []
-        n, comp, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
-            u8[oy : oy + bh, ox : ox + bw], 8, cv2.CV_32S, cv2.CCL_GRANA
-        )
+        x0, y0, x1, y1 = rect
+        ox, oy, comp, stats, cents = components
         # The bookkeeping below is per region and blob (a handful of each): plain floats,
         # the same arithmetic as numpy's, cost less than numpy calls on tiny arrays.
         ex, ey = x0 + ox, y0 + oy
