@@ -25,22 +25,100 @@ without a cache, once per process. ``warm_up`` compiles them on a tiny input.
 
 from __future__ import annotations
 
+import math
 import warnings
 
+import llvmlite.binding as _llvm
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+
+if not np.little_endian:  # the packed pixels are b | g << 8 | r << 16 as a uint32
+    raise ImportError("stages._kernels: expected a little-endian machine")
+#: llvm.prefetch's name: typed pointers before LLVM 15 (p0i8), opaque ones since (p0)
+_PREFETCH = "llvm.prefetch.p0" if _llvm.llvm_version_info[0] >= 15 else "llvm.prefetch.p0i8"
+
+
+#: numba options of every kernel: no GIL; numpy's error model (no ZeroDivisionError
+#: checks: every division here is by a count, an area or |B|² >= 1, never 0), which
+#: also shortens compilation.
+_OPTIONS = {"nogil": True, "error_model": "numpy"}
 
 
 def _jit(func):
-    """``numba.njit(cache=True, nogil=True)``, or without the cache where no cache folder
-    is writable (numba raises RuntimeError at decoration then; a failed cache write later
-    is a NumbaWarning, silenced here: the kernel still works, compiled per process)."""
+    """A kernel called from Python: ``numba.njit(cache=True, ...)``, or without the cache
+    where no cache folder is writable (numba raises RuntimeError at decoration then; the
+    kernels still work, compiled once per process)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", numba.NumbaWarning)
-            return numba.njit(cache=True, nogil=True)(func)
+            return numba.njit(cache=True, **_OPTIONS)(func)
     except RuntimeError:
-        return numba.njit(cache=False, nogil=True)(func)
+        return numba.njit(cache=False, **_OPTIONS)(func)
+
+
+def _helper(func):
+    """A function called from kernels only (compiled into, and cached with, them)."""
+    return numba.njit(cache=False, **_OPTIONS)(func)
+
+
+@intrinsic
+def _prefetch(typingctx, arr, idx):
+    """Ask the cache for element ``idx`` of ``arr`` (llvm.prefetch: read, keep)."""
+    sig = types.void(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        i8p = builder.bitcast(builder.gep(ary.data, [args[1]]), ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32]),
+                                            _PREFETCH)
+        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _load_u64(typingctx, arr, idx):
+    """The uint64 (native byte order) at byte ``idx`` of the uint8 array ``arr``, unaligned."""
+    sig = types.uint64(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        p64 = builder.bitcast(builder.gep(ary.data, [args[1]]), ir.IntType(64).as_pointer())
+        return builder.load(p64, align=1)
+
+    return sig, codegen
+
+
+@intrinsic
+def _store_u32(typingctx, arr, idx, val):
+    """Store uint32 ``val`` (native byte order) at byte ``idx`` of the uint8 array ``arr``."""
+    sig = types.void(arr, idx, types.uint32)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        p32 = builder.bitcast(builder.gep(ary.data, [args[1]]), ir.IntType(32).as_pointer())
+        builder.store(args[2], p32, align=1)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _load_u32(typingctx, arr, idx):
+    """The uint32 (native byte order) at byte ``idx`` of the uint8 array ``arr``, unaligned."""
+    sig = types.uint32(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        p32 = builder.bitcast(builder.gep(ary.data, [args[1]]), ir.IntType(32).as_pointer())
+        return builder.load(p32, align=1)
+
+    return sig, codegen
 
 
 # -- §3 step 1: resize, background test, opening, colour classes, rectangle ------------
@@ -85,18 +163,22 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
     """
     h = wy1 - wy0
     w = wx1 - wx0
-    cls = np.full((h, w), -1, np.int8)
+    cls = np.empty((h, w), np.int8)
+    for y in range(h):
+        for x in range(w):
+            cls[y, x] = -1
     two = np.float32(2.0)
-    px = np.empty((h, 4 * w), np.uint8)  # B G R 0 of the pixels the float tests saw
+    px = np.zeros((h, 4 * w), np.uint8)  # the window's pixels, B G R 0 (a uint32 each)
     v = np.empty(6 * w, np.uint16)  # a row pair's vertical sums
     sums = np.zeros(6 * w, np.uint16)  # and 2x2 sums
+    p6 = np.zeros(6 * w + 8, np.uint8)  # the pixels in the row pair's lanes (8 bytes slack)
+    dd = np.zeros(4 * w, np.uint8)  # |pixel - mean| per channel
     nw = (w + 7) // 8
     flag = np.zeros(8 * nw, np.uint8)  # per pixel: the pre-test passed
-    flag_w = flag.view(np.uint64)
-    cand = np.empty(w, np.int64)
+    cand = np.empty(8 * nw, np.int64)  # the compaction below writes one past each kept pixel
     cap = h * ((w + 1) // 2) + 1
-    rs = np.empty(cap, np.int32)
-    re = np.empty(cap, np.int32)
+    rs = np.empty(cap, np.int64)
+    re = np.empty(cap, np.int64)
     rp = np.zeros(h + 1, np.int64)
     nr = 0
     for y in range(h):
@@ -104,28 +186,41 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
         q = px[y]
         m = model[my, 4 * wx0 :]
         if factor == 2:
+            if y + 2 < h:  # the frame comes from memory: ask for the row pair after next
+                for k in range(6 * wx0, 6 * wx1 + 63, 64):
+                    kk = k if k < 6 * wx1 - 1 else 6 * wx1 - 1
+                    _prefetch(image[2 * my + 4], kk)
+                    _prefetch(image[2 * my + 5], kk)
             r0 = image[2 * my, 6 * wx0 :]
             r1 = image[2 * my + 1, 6 * wx0 :]
             for k in range(6 * w):
                 v[k] = np.uint16(r0[k]) + np.uint16(r1[k])
             for k in range(6 * w - 3):
                 sums[k] = v[k] + v[k + 3]
+            for k in range(6 * w):
+                p6[k] = np.uint8((sums[k] + np.uint16(2)) >> np.uint16(2))
+            # pixel x is lanes 6x..6x+2: one unaligned 4-byte load, alpha cleared
+            for x in range(w):
+                _store_u32(q, 4 * x, _load_u32(p6, 6 * x) & np.uint32(0xFFFFFF))
         else:
             r0 = image[my, 3 * wx0 :]
+            for x in range(w - 1):
+                _store_u32(q, 4 * x, _load_u32(r0, 3 * x) & np.uint32(0xFFFFFF))
+            q[4 * (w - 1)] = r0[3 * (w - 1)]  # the last without reading past the row
+            q[4 * (w - 1) + 1] = r0[3 * (w - 1) + 1]
+            q[4 * (w - 1) + 2] = r0[3 * (w - 1) + 2]
         n = 0
         if use_pre:
+            for k in range(4 * w):
+                a = q[k]
+                b = m[k]
+                dd[k] = np.uint8(a - b) if a >= b else np.uint8(b - a)
             for x in range(w):
-                d = np.uint8(0)
-                for c in range(3):
-                    if factor == 2:
-                        a = np.uint8((sums[6 * x + c] + np.uint16(2)) >> np.uint16(2))
-                    else:
-                        a = r0[3 * x + c]
-                    b = m[4 * x + c]
-                    d = max(d, np.uint8(a - b) if a >= b else np.uint8(b - a))
-                flag[x] = np.uint8(d > m[4 * x + 3])
+                d0, d1, d2_ = dd[4 * x], dd[4 * x + 1], dd[4 * x + 2]
+                d01 = d0 if d0 > d1 else d1
+                flag[x] = np.uint8((d01 if d01 > d2_ else d2_) > m[4 * x + 3])
             for i in range(nw):
-                if flag_w[i] == 0:
+                if _load_u64(flag, 8 * i) == 0:
                     continue
                 for x in range(8 * i, 8 * i + 8):
                     cand[n] = x
@@ -138,20 +233,10 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
         last = -2  # end of the row's last run
         for j in range(n):
             x = cand[j]
-            if factor == 2:
-                b = np.uint8((sums[6 * x] + np.uint16(2)) >> np.uint16(2))
-                g = np.uint8((sums[6 * x + 1] + np.uint16(2)) >> np.uint16(2))
-                r = np.uint8((sums[6 * x + 2] + np.uint16(2)) >> np.uint16(2))
-            else:
-                b, g, r = r0[3 * x], r0[3 * x + 1], r0[3 * x + 2]
-            q[4 * x] = b
-            q[4 * x + 1] = g
-            q[4 * x + 2] = r
-            q[4 * x + 3] = 0
             i = base + x
-            fb = np.float32(b)
-            fg = np.float32(g)
-            fr = np.float32(r)
+            fb = np.float32(q[4 * x])
+            fg = np.float32(q[4 * x + 1])
+            fr = np.float32(q[4 * x + 2])
             ii = fb * fb + fg * fg + fr * fr
             ib = fb * pixels[i, 0] + fg * pixels[i, 1] + fr * pixels[i, 2]
             bb = pixels[i, 4]
@@ -171,47 +256,26 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                     nr += 1
                 last = x + 1
         rp[y + 1] = nr
-    empty = np.zeros(0, np.int32)
+    empty = np.zeros(0, np.int64)
     if nr == 0:
         return cls, (0, 0, 0, 0), (empty, empty, rp)
     if open_px > 1:
         rs, re, rp = _open_runs(rs, re, rp, w, open_px)
         if rp[h] == 0:
             return cls, (0, 0, 0, 0), (empty, empty, rp)
-    # classes of the foreground pixels (with an even element the opening can reach
-    # pixels the float tests did not see: their colour from the frame)
-    even = open_px > 1 and open_px % 2 == 0
+    # classes of the foreground pixels
     for y in range(h):
         c = cls[y]
-        qq = px[y].view(np.uint32)
+        qq = px[y]
         for j in range(rp[y], rp[y + 1]):
             for x in range(rs[j], re[j]):
-                if even:
-                    k = table[_lut_index(_pixel(image, factor, wy0 + y, wx0 + x), bits)]
-                else:
-                    k = table[_lut_index(qq[x], bits)]
+                k = table[_lut_index(_load_u32(qq, 4 * x), bits)]
                 c[x] = remap[k + 1] if use_remap else k
     rect = _group_rect(rs, re, rp, w, gap)
-    nr = rp[h]
-    return cls, rect, (rs[:nr].copy(), re[:nr].copy(), rp)
+    return cls, rect, (rs, re, rp)
 
 
-@numba.njit(cache=False, nogil=True, inline="always")
-def _pixel(image, factor, my, mx):
-    """b | g << 8 | r << 16 of internal pixel (mx, my), as find_body computes it."""
-    if factor == 2:
-        r0 = image[2 * my]
-        r1 = image[2 * my + 1]
-        k = 6 * mx
-        b = np.int64(r0[k]) + np.int64(r0[k + 3]) + np.int64(r1[k]) + np.int64(r1[k + 3])
-        g = np.int64(r0[k + 1]) + np.int64(r0[k + 4]) + np.int64(r1[k + 1]) + np.int64(r1[k + 4])
-        r = np.int64(r0[k + 2]) + np.int64(r0[k + 5]) + np.int64(r1[k + 2]) + np.int64(r1[k + 5])
-        return ((b + 2) >> 2) | ((g + 2) >> 2) << 8 | ((r + 2) >> 2) << 16
-    row = image[my]
-    return np.int64(row[3 * mx]) | np.int64(row[3 * mx + 1]) << 8 | np.int64(row[3 * mx + 2]) << 16
-
-
-@numba.njit(cache=False, nogil=True, inline="always")
+@_helper
 def _lut_index(bgr0, bits):
     """lut_table's index of one colour, ``bgr0`` = b | g << 8 | r << 16."""
     c = np.int64(bgr0)
@@ -259,7 +323,7 @@ def lut_table(table: np.ndarray, bits: int) -> np.ndarray:
 # -- runs: opening -----------------------------------------------------------------------
 
 
-@numba.njit(cache=False, nogil=True)
+@_helper
 def _open_runs(rs, re, rp, w, n):
     """cv2.morphologyEx(mask, MORPH_OPEN, ones((n, n))) of a run mask (h = len(rp) - 1
     rows, w columns; anchor n // 2, OpenCV's default borders: the erosion counts the
@@ -272,8 +336,8 @@ def _open_runs(rs, re, rp, w, n):
     cap = nr + h + 1
     # 1. erosion along the rows: x stays when x + d is in the run or outside the image
     # for every offset d
-    hs = np.empty(cap, np.int32)
-    he = np.empty(cap, np.int32)
+    hs = np.empty(cap, np.int64)
+    he = np.empty(cap, np.int64)
     hp = np.zeros(h + 1, np.int64)
     k = 0
     for y in range(h):
@@ -286,107 +350,109 @@ def _open_runs(rs, re, rp, w, n):
                 k += 1
         hp[y + 1] = k
     # 2. erosion along the columns: the intersection of rows y + d inside the image
-    es = np.empty(k + h + 1, np.int32)
-    ee = np.empty(k + h + 1, np.int32)
+    es = np.empty(k + h + 1, np.int64)
+    ee = np.empty(k + h + 1, np.int64)
     ep = np.zeros(h + 1, np.int64)
-    ts = np.empty(w + 1, np.int32)
-    te = np.empty(w + 1, np.int32)
-    us = np.empty(w + 1, np.int32)
-    ue = np.empty(w + 1, np.int32)
+    # two run buffers, used in turn (swapping array variables in a loop costs numba
+    # reference counting on every iteration)
+    bs_ = np.empty((2, w + 1), np.int64)
+    be_ = np.empty((2, w + 1), np.int64)
     k = 0
     for y in range(h):
         # start from the full row (every row of the element outside the image)
-        nt = 1
-        ts[0] = 0
-        te[0] = w
+        cur = np.int64(0)  # (not literals: they would get calls compiled for Literal[int])
+        nt = np.int64(1)
+        bs_[0, 0] = 0
+        be_[0, 0] = w
         for d in range(lo, hi + 1):
             yy = y + d
             if yy < 0 or yy >= h:
                 continue
-            nt = _intersect(ts, te, nt, hs, he, hp[yy], hp[yy + 1], us, ue)
-            ts, us = us, ts
-            te, ue = ue, te
+            nt = _intersect(bs_, be_, cur, nt, hs, he, hp[yy], hp[yy + 1])
+            cur = 1 - cur
             if nt == 0:
                 break
         for j in range(nt):
-            es[k] = ts[j]
-            ee[k] = te[j]
+            es[k] = bs_[cur, j]
+            ee[k] = be_[cur, j]
             k += 1
         ep[y + 1] = k
     # 3. dilation along the rows: x is on when x + d is in a run for some offset d
-    ds = np.empty(k + 1, np.int32)
-    de = np.empty(k + 1, np.int32)
+    ds = np.empty(k + 1, np.int64)
+    de = np.empty(k + 1, np.int64)
     dp = np.zeros(h + 1, np.int64)
     m = 0
     for y in range(h):
         first = m
         for j in range(ep[y], ep[y + 1]):
-            s = max(es[j] - hi, 0)
-            e = min(ee[j] - lo, w)
+            s = (0 if 0 > es[j] - hi else es[j] - hi)
+            e = (w if w < ee[j] - lo else ee[j] - lo)
             if m > first and s <= de[m - 1]:  # touches the previous run: merge
-                de[m - 1] = max(de[m - 1], e)
+                de[m - 1] = (e if e > de[m - 1] else de[m - 1])
             else:
                 ds[m] = s
                 de[m] = e
                 m += 1
         dp[y + 1] = m
     # 4. dilation along the columns: the union of rows y + d inside the image
-    os_ = np.empty(n * m + 1, np.int32)
-    oe = np.empty(n * m + 1, np.int32)
+    os_ = np.empty(n * m + 1, np.int64)
+    oe = np.empty(n * m + 1, np.int64)
     op = np.zeros(h + 1, np.int64)
     k = 0
     for y in range(h):
-        nt = 0
+        cur = np.int64(0)
+        nt = np.int64(0)
         for d in range(lo, hi + 1):
             yy = y + d
             if yy < 0 or yy >= h or dp[yy] == dp[yy + 1]:
                 continue
-            nt = _union(ts, te, nt, ds, de, dp[yy], dp[yy + 1], us, ue)
-            ts, us = us, ts
-            te, ue = ue, te
+            nt = _union(bs_, be_, cur, nt, ds, de, dp[yy], dp[yy + 1])
+            cur = 1 - cur
         for j in range(nt):
-            os_[k] = ts[j]
-            oe[k] = te[j]
+            os_[k] = bs_[cur, j]
+            oe[k] = be_[cur, j]
             k += 1
         op[y + 1] = k
-    return os_[:k].copy(), oe[:k].copy(), op
+    return os_, oe, op
 
 
-@numba.njit(cache=False, nogil=True, inline="always")
-def _intersect(as_, ae, na, bs, be, b0, b1, out_s, out_e):
-    """Runs of (as_, ae)[:na] ∩ (bs, be)[b0:b1] into out; returns their number."""
+@_helper
+def _intersect(buf_s, buf_e, cur, na, bs, be, b0, b1):
+    """Runs buf[cur][:na] ∩ (bs, be)[b0:b1] into buf[1 - cur]; returns their number."""
+    o = 1 - cur
     i, j, n = 0, b0, 0
     while i < na and j < b1:
-        s = max(as_[i], bs[j])
-        e = min(ae[i], be[j])
+        s = (bs[j] if bs[j] > buf_s[cur, i] else buf_s[cur, i])
+        e = (be[j] if be[j] < buf_e[cur, i] else buf_e[cur, i])
         if s < e:
-            out_s[n] = s
-            out_e[n] = e
+            buf_s[o, n] = s
+            buf_e[o, n] = e
             n += 1
-        if ae[i] < be[j]:
+        if buf_e[cur, i] < be[j]:
             i += 1
         else:
             j += 1
     return n
 
 
-@numba.njit(cache=False, nogil=True, inline="always")
-def _union(as_, ae, na, bs, be, b0, b1, out_s, out_e):
-    """Runs of (as_, ae)[:na] ∪ (bs, be)[b0:b1] into out, touching runs merged; returns
-    their number."""
+@_helper
+def _union(buf_s, buf_e, cur, na, bs, be, b0, b1):
+    """Runs buf[cur][:na] ∪ (bs, be)[b0:b1] into buf[1 - cur], touching runs merged;
+    returns their number."""
+    o = 1 - cur
     i, j, n = 0, b0, 0
     while i < na or j < b1:
-        if j >= b1 or (i < na and as_[i] <= bs[j]):
-            s, e = as_[i], ae[i]
+        if j >= b1 or (i < na and buf_s[cur, i] <= bs[j]):
+            s, e = buf_s[cur, i], buf_e[cur, i]
             i += 1
         else:
             s, e = bs[j], be[j]
             j += 1
-        if n > 0 and s <= out_e[n - 1]:
-            out_e[n - 1] = max(out_e[n - 1], e)
+        if n > 0 and s <= buf_e[o, n - 1]:
+            buf_e[o, n - 1] = (e if e > buf_e[o, n - 1] else buf_e[o, n - 1])
         else:
-            out_s[n] = s
-            out_e[n] = e
+            buf_s[o, n] = s
+            buf_e[o, n] = e
             n += 1
     return n
 
@@ -404,7 +470,7 @@ def runs_to_mask(runs, h: int, w: int) -> np.ndarray:
 # -- runs: connected components -------------------------------------------------------------
 
 
-@numba.njit(cache=False, nogil=True, inline="always")
+@_helper
 def _find(parent, i):
     while parent[i] != i:
         parent[i] = parent[parent[i]]
@@ -412,7 +478,7 @@ def _find(parent, i):
     return i
 
 
-@numba.njit(cache=False, nogil=True)
+@_helper
 def _label_runs(rs, re, rp, y0, y1, bx0, by0):
     """8-connected components of the runs of rows y0..y1-1, labelled in OpenCV
     CCL_GRANA's order on the box whose pixel (0, 0) is (bx0, by0) (see the module
@@ -424,7 +490,9 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
     """
     r0, r1 = rp[y0], rp[y1]
     nr = r1 - r0
-    parent = np.arange(nr).astype(np.int32)
+    parent = np.empty(nr, np.int64)
+    for i in range(nr):
+        parent[i] = i
     for y in range(y0 + 1, y1):
         j0 = rp[y - 1]
         p1 = rp[y]
@@ -443,7 +511,9 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
                     parent[b] = a
                 elif b < a:
                     parent[a] = b
-    comp = np.full(nr, -1, np.int32)
+    comp = np.empty(nr, np.int64)
+    for i in range(nr):
+        comp[i] = -1
     nc = 0
     for i in range(nr):
         r = _find(parent, i)
@@ -453,24 +523,35 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
         comp[i] = comp[r]
     # GRANA's order: a region's first 2x2 block of the box, in raster order of blocks
     nbx = 1 << 30
-    key = np.full(nc, np.iinfo(np.int64).max, np.int64)
+    key = np.empty(nc, np.int64)
+    for c in range(nc):
+        key[c] = 1 << 62
     for y in range(y0, y1):
         for i in range(rp[y], rp[y + 1]):
             kk = np.int64((y - by0) // 2) * nbx + (rs[i] - bx0) // 2
             c = comp[i - r0]
             if kk < key[c]:
                 key[c] = kk
-    order = np.argsort(key)
-    final = np.empty(nc, np.int32)
+    order = np.empty(nc, np.int64)  # argsort of the (distinct) keys: insertion, few regions
+    for c in range(nc):
+        t = c
+        while t > 0 and key[order[t - 1]] > key[c]:
+            order[t] = order[t - 1]
+            t -= 1
+        order[t] = c
+    final = np.empty(nc, np.int64)
     for j in range(nc):
         final[order[j]] = j + 1
-    lab = np.empty(nr, np.int32)
-    stats = np.zeros((nc + 1, 5), np.int32)
+    lab = np.empty(nr, np.int64)
+    stats = np.zeros((nc + 1, 5), np.int64)
     sums = np.zeros((nc + 1, 2), np.int64)
-    lx0 = np.full(nc + 1, np.iinfo(np.int32).max, np.int32)
-    ly0 = np.full(nc + 1, np.iinfo(np.int32).max, np.int32)
-    lx1 = np.full(nc + 1, np.iinfo(np.int32).min, np.int32)
-    ly1 = np.full(nc + 1, np.iinfo(np.int32).min, np.int32)
+    lx0 = np.empty(nc + 1, np.int64)
+    ly0 = np.empty(nc + 1, np.int64)
+    lx1 = np.empty(nc + 1, np.int64)
+    ly1 = np.empty(nc + 1, np.int64)
+    for c in range(nc + 1):
+        lx0[c] = ly0[c] = 1 << 30
+        lx1[c] = ly1[c] = -(1 << 30)
     for y in range(y0, y1):
         yb = y - by0
         for i in range(rp[y], rp[y + 1]):
@@ -481,10 +562,10 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
             stats[c, 4] += n
             sums[c, 0] += (s + e - 1) * n // 2
             sums[c, 1] += yb * n
-            lx0[c] = min(lx0[c], s)
-            lx1[c] = max(lx1[c], e)
-            ly0[c] = min(ly0[c], yb)
-            ly1[c] = max(ly1[c], yb + 1)
+            lx0[c] = (s if s < lx0[c] else lx0[c])
+            lx1[c] = (e if e > lx1[c] else lx1[c])
+            ly0[c] = (yb if yb < ly0[c] else ly0[c])
+            ly1[c] = (yb + 1 if yb + 1 > ly1[c] else ly1[c])
     for c in range(1, nc + 1):
         stats[c, 0] = lx0[c]
         stats[c, 1] = ly0[c]
@@ -493,21 +574,21 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
     return nc, lab, stats, sums
 
 
-@numba.njit(cache=False, nogil=True)
+@_helper
 def _group_rect(rs, re, rp, w, gap):
     """background.bounding_rect of a run mask: the largest region (the first in label
     order on a tie) plus every region whose box comes within ``gap`` px of the body's
     box, repeated until none is added. Labels are those of cv2 on the mask's bounding box
     (cv2.boundingRect), as bounding_rect computes them. Returns (x0, y0, x1, y1)."""
     h = rp.shape[0] - 1
-    y0, y1 = h, 0
-    x0, x1 = w, 0
+    y0, y1 = h, np.int64(0)
+    x0, x1 = w, np.int64(0)
     for y in range(h):
         if rp[y + 1] > rp[y]:
-            y0 = min(y0, y)
+            y0 = (y if y < y0 else y0)
             y1 = y + 1
-            x0 = min(x0, rs[rp[y]])
-            x1 = max(x1, re[rp[y + 1] - 1])
+            x0 = (rs[rp[y]] if rs[rp[y]] < x0 else x0)
+            x1 = (re[rp[y + 1] - 1] if re[rp[y + 1] - 1] > x1 else x1)
     n, _, st, _ = _label_runs(rs, re, rp, y0, y1, x0, y0)
     if n == 1:
         return x0, y0, x1, y1
@@ -527,13 +608,15 @@ def _group_rect(rs, re, rp, w, gap):
                 continue
             l, t = st[i, 0], st[i, 1]
             r, b = l + st[i, 2], t + st[i, 3]
-            dx = max(0, max(bx0 - r, l - bx1))
-            dy = max(0, max(by0 - b, t - by1))
-            if np.hypot(np.float64(dx), np.float64(dy)) <= gap:
+            dx = l - bx1 if l - bx1 > bx0 - r else bx0 - r
+            dx = dx if dx > 0 else 0
+            dy = t - by1 if t - by1 > by0 - b else by0 - b
+            dy = dy if dy > 0 else 0
+            if math.hypot(dx, dy) <= gap:
                 inside[i] = True
                 added = True
-                nx0, ny0 = min(nx0, l), min(ny0, t)
-                nx1, ny1 = max(nx1, r), max(ny1, b)
+                nx0, ny0 = (l if l < nx0 else nx0), (t if t < ny0 else ny0)
+                nx1, ny1 = (r if r > nx1 else nx1), (b if b > ny1 else ny1)
         if not added:
             return bx0 + x0, by0 + y0, bx1 + x0, by1 + y0
         bx0, by0, bx1, by1 = nx0, ny0, nx1, ny1
@@ -551,11 +634,11 @@ def class_components(cls, rx0, ry0, rx1, ry1, klass):
     hh = ry1 - ry0
     ww = rx1 - rx0
     cap = hh * ((ww + 1) // 2) + 1
-    rs = np.empty(cap, np.int32)
-    re = np.empty(cap, np.int32)
+    rs = np.empty(cap, np.int64)
+    re = np.empty(cap, np.int64)
     rp = np.zeros(hh + 1, np.int64)
     nr = 0
-    x0, y0, x1, y1 = ww, hh, 0, 0
+    x0, y0, x1, y1 = ww, hh, np.int64(0), np.int64(0)
     for y in range(hh):
         row = cls[ry0 + y, rx0:]
         x = 0
@@ -570,15 +653,15 @@ def class_components(cls, rx0, ry0, rx1, ry1, klass):
             re[nr] = x
             nr += 1
         if nr > rp[y]:
-            x0 = min(x0, rs[rp[y]])
-            x1 = max(x1, re[nr - 1])
-            y0 = min(y0, y)
+            x0 = (rs[rp[y]] if rs[rp[y]] < x0 else x0)
+            x1 = (re[nr - 1] if re[nr - 1] > x1 else x1)
+            y0 = (y if y < y0 else y0)
             y1 = y + 1
         rp[y + 1] = nr
     if nr == 0:
-        return 0, 0, 0, 0, 0, np.zeros((0, 0), np.int32), np.zeros((0, 5), np.int32), np.zeros((0, 2))
+        return 0, 0, 0, 0, 0, np.zeros((0, 0), np.int64), np.zeros((0, 5), np.int64), np.zeros((0, 2))
     n, lab, st, sums = _label_runs(rs, re, rp, y0, y1, x0, y0)
-    labels = np.zeros((y1 - y0, x1 - x0), np.int32)
+    labels = np.zeros((y1 - y0, x1 - x0), np.int64)
     r0 = rp[y0]
     for y in range(y0, y1):
         out = labels[y - y0]
@@ -635,7 +718,7 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
     wh = wy1 - wy0
     lh, lw = labels.shape
     # prefix counts of the part's pixels along each window row
-    pre = np.zeros((wh, ww + 1), np.int32)
+    pre = np.zeros((wh, ww + 1), np.int64)
     for y in range(wh):
         ly = wy0 + y - oy
         acc = 0
@@ -657,8 +740,8 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
                 yy = y + i - r
                 if yy < 0 or yy >= wh:
                     continue
-                a = max(x + span_lo[i], 0)
-                b = min(x + span_hi[i] + 1, ww)
+                a = (0 if 0 > x + span_lo[i] else x + span_lo[i])
+                b = (ww if ww < x + span_hi[i] + 1 else x + span_hi[i] + 1)
                 if a < b and pre[yy, b] > pre[yy, a]:
                     hit = True
                     break
@@ -670,3 +753,663 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
         return 0, 0.0, 0.0
     inv = 1.0 / n
     return n, np.float64(sx) * inv, np.float64(sy) * inv
+
+
+# -- §3 steps 2-4: one view's blobs, cuff points and candidates ---------------------------
+#
+# track_view is Track2D.process after the foreground (the numpy path: Track2D._group,
+# _split, _heuristic_labels, _cuff, _candidates, _update_state), with the same decisions
+# in the same order: the same arithmetic on the same float64 values (region centroids
+# are integer sums over a count, exact whichever way they are summed), first-of-equals
+# on ties, stable sorts.
+
+# ids: the COLOR_CLASSES and blob indices track_view needs, in this order
+I_SKIN, I_SHIRT, I_TROUSERS, I_SOCKS, I_TORSO, I_HEAD, I_LH, I_RH, I_LF, I_RF = range(10)
+# params: the Track2DConfig values, in this order
+P_GATE, P_JUMP, P_MIN_REGION, P_N_MIN, P_ITERS, P_SCALE = range(6)
+#: Flag rows of track_view: (kind, blob, blob, blob), -1 = none.
+FLAG_MERGED, FLAG_JUMP = 1, 2
+
+
+@_jit
+def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, ids, span_lo, span_hi):
+    """§3 steps 2-4 of one view, on find_body's classes.
+
+    cls : (h, w) int8 window classes (-1 = background or unknown); the rectangle is
+        cls[ry0:ry1, rx0:rx1], at internal px rect = (x0, y0, x1, y1) (int64 (4,)).
+    prior : (B, 2) float64 full-resolution px predictions (NaN = none), or (0, 2).
+    prev, vel, usual : (B, 2), (B, 2), (B,) float64, Track2D's state, updated in place.
+    params : float64 (P_*), ids : int64 (I_*); span_lo, span_hi : the cuff element's
+        column offsets per row (Track2D._span_lo / _span_hi).
+
+    Returns (uv (B, 2) full px, count (B,), reliability (B,), flags (F, 4) int64,
+    cuffs_uv (4, 2) full px, cuffs_count (4,), hands, feet): hands and feet are
+    (uv (n, 2) full px, count, cuff_uv (n, 2) full px, cuff_count, label).
+    """
+    nb = prev.shape[0]
+    x0, y0 = rect[0], rect[1]
+    scale = params[P_SCALE]
+    gate = params[P_GATE]
+    min_region = params[P_MIN_REGION]
+    n_min = params[P_N_MIN]
+    iters = np.int64(params[P_ITERS])
+    uv = np.empty((nb, 2))
+    for b in range(nb):
+        uv[b, 0] = uv[b, 1] = np.nan
+    count = np.zeros(nb, np.int64)
+    flags = np.empty((32, 4), np.int64)
+    for i in range(32):
+        for c in range(4):
+            flags[i, c] = -1
+    nf = 0
+    # (2) the torso from every 2nd pixel
+    n_shirt, mu, mv = low_res_mean(cls, rx0, ry0, rx1, ry1, ids[I_SHIRT])
+    if n_shirt:
+        uv[ids[I_TORSO], 0] = mu * 2 + x0
+        uv[ids[I_TORSO], 1] = mv * 2 + y0
+        count[ids[I_TORSO]] = n_shirt * 4
+    # predictions, internal px
+    pred = np.empty((nb, 2))
+    for b in range(nb):
+        pred[b, 0] = prev[b, 0] + vel[b, 0]
+        pred[b, 1] = prev[b, 1] + vel[b, 1]
+    if prior.shape[0] == nb:
+        for b in range(nb):
+            for c in range(2):
+                pu = (prior[b, c] + 0.5) * scale - 0.5
+                if math.isfinite(pu):
+                    pred[b, c] = pu
+    tracked = np.zeros(nb, np.bool_)
+    for b in range(nb):
+        tracked[b] = math.isfinite(pred[b, 0]) and math.isfinite(pred[b, 1])
+
+    # the regions of both classes
+    ccs = (class_components(cls, rx0, ry0, rx1, ry1, ids[I_SKIN]),
+           class_components(cls, rx0, ry0, rx1, ry1, ids[I_SOCKS]))
+    comps = (ccs[0][5], ccs[1][5])
+    cap = 8 + ccs[0][4] + ccs[1][4]
+    # parts (whole regions or k-means shares) of both classes
+    p_kind = np.zeros(cap, np.int64)  # 0: a whole region (label in comp), 1: a share
+    p_class = np.zeros(cap, np.int64)  # 0: skin, 1: socks
+    p_label = np.zeros(cap, np.int64)  # comp label, or the share's cluster
+    p_blob = np.empty(cap, np.int64)
+    for p in range(cap):
+        p_blob[p] = -1
+    p_count = np.zeros(cap, np.int64)
+    p_uv = np.zeros((cap, 2))
+    p_box = np.zeros((cap, 4), np.int64)  # roi px, x1 y1 exclusive
+    p_pix = np.zeros((cap, 2), np.int64)  # a share's pixels: offset, length in pix_*
+    p_cuff = np.zeros((cap, 3))  # count (-1: not computed), u, v internal px
+    for p in range(cap):
+        p_cuff[p, 0] = -1.0
+    np_ = np.int64(0)
+    npix = (rx1 - rx0) * (ry1 - ry0)
+    pix_x = np.empty(npix, np.int64)  # roi px of the pixels of split regions
+    pix_y = np.empty(npix, np.int64)
+    pix_c = np.empty(npix, np.int64)  # their cluster
+    pix_n = 0
+    seen = np.zeros((2, cap), np.int64)
+    nseen = np.zeros(2, np.int64)
+    assigned = np.empty(nb, np.int64)
+    for b in range(nb):
+        assigned[b] = -1
+    comp_ox = np.zeros(2, np.int64)
+    comp_oy = np.zeros(2, np.int64)
+
+    for ci in range(2):
+        blob_ids = np.empty(3 if ci == 0 else 2, np.int64)
+        if ci == 0:
+            blob_ids[0], blob_ids[1], blob_ids[2] = ids[I_HEAD], ids[I_LH], ids[I_RH]
+        else:
+            blob_ids[0], blob_ids[1] = ids[I_LF], ids[I_RF]
+        ox, oy, bw, bh, nlab, comp, st, ce = ccs[ci]
+        comp_ox[ci] = ox
+        comp_oy[ci] = oy
+        if bw == 0:
+            continue
+        ex, ey = x0 + ox, y0 + oy
+        # regions of min_region_px pixels or more
+        R = 0
+        r_lab = np.empty(nlab, np.int64)
+        for i in range(1, nlab):
+            if st[i, 4] >= min_region:
+                r_lab[R] = i
+                R += 1
+        if R == 0:
+            continue
+        r_area = np.empty(R)
+        r_cx = np.empty(R)
+        r_cy = np.empty(R)
+        r_rad = np.empty(R)
+        for j in range(R):
+            i = r_lab[j]
+            r_area[j] = np.float64(st[i, 4])
+            r_cx[j] = ce[i, 0] + ex
+            r_cy[j] = ce[i, 1] + ey
+            r_rad[j] = math.sqrt(r_area[j] / np.pi)
+        nbl = blob_ids.shape[0]
+        # distance from each blob's prediction to each region's edge
+        D = np.empty((nbl, R))
+        for a in range(nbl):
+            for j in range(R):
+                D[a, j] = np.nan
+        for a in range(nbl):
+            b = blob_ids[a]
+            if tracked[b]:
+                pu, pv = pred[b, 0], pred[b, 1]
+                for j in range(R):
+                    d = math.sqrt((r_cx[j] - pu) ** 2 + (r_cy[j] - pv) ** 2) - r_rad[j]
+                    D[a, j] = 0.0 if 0.0 > d else d  # max(d, 0.0)
+        # 1. tracked blobs claim the nearest region within the gate (claims in the order
+        # first made, as the dict of the numpy path)
+        cl_n = np.zeros(R, np.int64)
+        cl_b = np.empty((R, 3), np.int64)  # blob positions a (index into blob_ids)
+        for j in range(R):
+            cl_b[j, 0] = cl_b[j, 1] = cl_b[j, 2] = -1
+        order = np.empty(R, np.int64)
+        no = 0
+        for a in range(nbl):
+            if tracked[blob_ids[a]]:
+                j = np.argmin(D[a])
+                if D[a, j] <= gate:
+                    if cl_n[j] == 0:
+                        order[no] = j
+                        no += 1
+                    cl_b[j, cl_n[j]] = a
+                    cl_n[j] += 1
+        # 2. a region claimed by several: split when large enough, else the nearest keeps it
+        split = np.zeros(R, np.bool_)
+        for q in range(no):
+            j = order[q]
+            if cl_n[j] == 1:
+                continue
+            ok = True
+            tot = 0.0
+            for k in range(cl_n[j]):
+                u = usual[blob_ids[cl_b[j, k]]]
+                ok = ok and math.isfinite(u)
+                tot += u
+            if ok and r_area[j] >= 0.85 * tot:
+                split[j] = True
+            else:
+                keep = cl_b[j, 0]
+                for k in range(1, cl_n[j]):
+                    if D[cl_b[j, k], j] < D[keep, j]:
+                        keep = cl_b[j, k]
+                flags[nf, 0] = FLAG_MERGED
+                for k in range(cl_n[j]):
+                    flags[nf, 1 + k] = blob_ids[cl_b[j, k]]
+                nf += 1
+                cl_b[j, 0] = keep
+                cl_b[j, 1] = cl_b[j, 2] = -1
+                cl_n[j] = 1
+        claimed = np.zeros(nbl, np.bool_)
+        for j in range(R):
+            for k in range(cl_n[j]):
+                claimed[cl_b[j, k]] = True
+        free = np.empty(R, np.int64)
+        nfree = 0
+        for j in range(R):
+            if cl_n[j] == 0:
+                free[nfree] = j
+                nfree += 1
+        # 3. unclaimed tracked blobs: the nearest free region within twice the gate
+        for a in range(nbl):
+            if claimed[a] or nfree == 0 or not tracked[blob_ids[a]]:
+                continue
+            best = 0
+            for q in range(1, nfree):
+                if D[a, free[q]] < D[a, free[best]]:
+                    best = q
+            j = free[best]
+            if D[a, j] <= 2 * gate:
+                order[no] = j
+                no += 1
+                cl_b[j, 0] = a
+                cl_n[j] = 1
+                claimed[a] = True
+                for q in range(best, nfree - 1):
+                    free[q] = free[q + 1]
+                nfree -= 1
+        # ... and the seed's heuristics for the rest
+        nun = 0
+        for a in range(nbl):
+            if not claimed[a]:
+                nun += 1
+        if nun and nfree:
+            # the largest free regions (stable), as many as blobs
+            for q in range(1, nfree):
+                j = free[q]
+                p = q
+                while p > 0 and r_area[free[p - 1]] < r_area[j]:
+                    free[p] = free[p - 1]
+                    p -= 1
+                free[p] = j
+            nfree = (nun if nun < nfree else nfree)
+            hb, hj = _heuristic_labels(blob_ids, claimed, free[:nfree], r_cx, r_cy, rect, ids)
+            for q in range(hb.shape[0]):
+                j = free[hj[q]]
+                if cl_n[j] == 0:
+                    order[no] = j
+                    no += 1
+                for a in range(nbl):
+                    if blob_ids[a] == hb[q]:
+                        cl_b[j, cl_n[j]] = a
+                cl_n[j] += 1
+        # parts: unclaimed regions first, then the claims in the order made
+        for j in range(R):
+            if cl_n[j] == 0:
+                i = r_lab[j]
+                _add_region_part(np_, ci, i, np.int64(-1), st, ox, oy, r_area[j], r_cx[j], r_cy[j],
+                                 p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box)
+                seen[ci, nseen[ci]] = np_
+                nseen[ci] += 1
+                np_ += 1
+        for q in range(no):
+            j = order[q]
+            i = r_lab[j]
+            if not split[j]:
+                b = blob_ids[cl_b[j, 0]]
+                _add_region_part(np_, ci, i, b, st, ox, oy, r_area[j], r_cx[j], r_cy[j],
+                                 p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box)
+                uv[b, 0] = p_uv[np_, 0]
+                uv[b, 1] = p_uv[np_, 1]
+                count[b] = p_count[np_]
+                assigned[b] = np_
+                seen[ci, nseen[ci]] = np_
+                nseen[ci] += 1
+                np_ += 1
+                continue
+            # the region's pixels in raster order (np.nonzero's), roi px
+            bx, by = st[i, 0], st[i, 1]
+            npx = st[i, 4]
+            xs = np.empty(npx, np.int64)
+            ys = np.empty(npx, np.int64)
+            t = 0
+            for yy in range(by, by + st[i, 3]):
+                for xx in range(bx, bx + st[i, 2]):
+                    if comp[yy, xx] == i:
+                        xs[t] = xx + ox
+                        ys[t] = yy + oy
+                        t += 1
+            bs = np.empty(cl_n[j], np.int64)
+            for k in range(cl_n[j]):
+                bs[k] = blob_ids[cl_b[j, k]]
+            lab, ok = _kmeans(xs, ys, x0, y0, bs, pred, iters)
+            kk = bs.shape[0]
+            keep = -1
+            if ok:
+                for k in range(kk):
+                    nk = 0
+                    for t in range(npx):
+                        nk += lab[t] == k
+                    if nk < 0.6 * usual[bs[k]]:
+                        # a split must give each blob a plausible share of its usual size
+                        keep = bs[0]
+                        dk = math.sqrt((r_cx[j] - pred[keep, 0]) ** 2 + (r_cy[j] - pred[keep, 1]) ** 2)
+                        for k2 in range(1, kk):
+                            b2 = bs[k2]
+                            d2 = math.sqrt((r_cx[j] - pred[b2, 0]) ** 2 + (r_cy[j] - pred[b2, 1]) ** 2)
+                            if d2 < dk:
+                                keep, dk = b2, d2
+                        break
+            if not ok:
+                flags[nf, 0] = FLAG_MERGED
+                for k in range(kk):
+                    flags[nf, 1 + k] = bs[k]
+                nf += 1
+                _add_region_part(np_, ci, i, np.int64(-1), st, ox, oy, r_area[j], r_cx[j], r_cy[j],
+                                 p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box)
+                seen[ci, nseen[ci]] = np_
+                nseen[ci] += 1
+                np_ += 1
+                continue
+            if keep >= 0:
+                # the whole region to the nearest, its centroid as the mean of its pixels
+                _add_region_part(np_, ci, i, keep, st, ox, oy, r_area[j], r_cx[j], r_cy[j],
+                                 p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box)
+                sx = 0
+                sy = 0
+                for t in range(npx):
+                    sx += xs[t] + x0
+                    sy += ys[t] + y0
+                p_uv[np_, 0] = np.float64(sx) / npx
+                p_uv[np_, 1] = np.float64(sy) / npx
+                uv[keep, 0] = p_uv[np_, 0]
+                uv[keep, 1] = p_uv[np_, 1]
+                count[keep] = p_count[np_]
+                assigned[keep] = np_
+                seen[ci, nseen[ci]] = np_
+                nseen[ci] += 1
+                np_ += 1
+                continue
+            # shares: keep the region's pixels and their clusters
+            off = pix_n
+            for t in range(npx):
+                pix_x[off + t] = xs[t]
+                pix_y[off + t] = ys[t]
+                pix_c[off + t] = lab[t]
+            pix_n += npx
+            for k in range(kk):
+                b = bs[k]
+                n = 0
+                sx = 0
+                sy = 0
+                bx0, by0, bx1, by1 = 1 << 30, 1 << 30, -1, -1
+                for t in range(npx):
+                    if lab[t] == k:
+                        n += 1
+                        sx += xs[t] + x0
+                        sy += ys[t] + y0
+                        bx0 = (xs[t] if xs[t] < bx0 else bx0)
+                        bx1 = (xs[t] + 1 if xs[t] + 1 > bx1 else bx1)
+                        by0 = (ys[t] if ys[t] < by0 else by0)
+                        by1 = (ys[t] + 1 if ys[t] + 1 > by1 else by1)
+                if n == 0:
+                    continue
+                p_kind[np_] = 1
+                p_class[np_] = ci
+                p_label[np_] = k
+                p_blob[np_] = b
+                p_count[np_] = n
+                p_uv[np_, 0] = np.float64(sx) / n
+                p_uv[np_, 1] = np.float64(sy) / n
+                p_box[np_, 0], p_box[np_, 1], p_box[np_, 2], p_box[np_, 3] = bx0, by0, bx1, by1
+                p_pix[np_, 0] = off
+                p_pix[np_, 1] = npx
+                uv[b, 0] = p_uv[np_, 0]
+                uv[b, 1] = p_uv[np_, 1]
+                count[b] = n
+                assigned[b] = np_
+                seen[ci, nseen[ci]] = np_
+                nseen[ci] += 1
+                np_ += 1
+
+    # tracking failure: an implausible jump from the prediction
+    for b in (ids[I_HEAD], ids[I_LH], ids[I_RH], ids[I_LF], ids[I_RF]):
+        du = uv[b, 0] - pred[b, 0]
+        dv = uv[b, 1] - pred[b, 1]
+        if math.sqrt(du * du + dv * dv) > params[P_JUMP]:  # NaN: not both known
+            flags[nf, 0] = FLAG_JUMP
+            flags[nf, 1] = b
+            nf += 1
+            uv[b, 0] = np.nan
+            uv[b, 1] = np.nan
+            count[b] = 0
+            assigned[b] = -1
+
+    roi_h, roi_w = ry1 - ry0, rx1 - rx0
+    cuff_of = (ids[I_LH], ids[I_RH], ids[I_LF], ids[I_RF])
+    cuffs_uv = np.empty((4, 2))
+    for k in range(4):
+        cuffs_uv[k, 0] = cuffs_uv[k, 1] = np.nan
+    cuffs_count = np.zeros(4, np.int64)
+    for k in range(4):
+        b = cuff_of[k]
+        p = assigned[b]
+        if math.isfinite(uv[b, 0]) and p >= 0:
+            _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comps[p_class[p]], comp_ox[p_class[p]], comp_oy[p_class[p]],
+                       p_kind, p_label, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
+                       ids[I_SHIRT] if p_class[p] == 0 else ids[I_TROUSERS], span_lo, span_hi, x0, y0)
+            if p_cuff[p, 0] > 0:
+                cuffs_uv[k, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
+                cuffs_uv[k, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
+            cuffs_count[k] = np.int64(p_cuff[p, 0])
+
+    # state: velocity, previous centroid, usual pixel counts (Track2D._update_state)
+    for b in range(nb):
+        u, v = uv[b, 0], uv[b, 1]
+        if math.isfinite(u):
+            pu, pv = prev[b, 0], prev[b, 1]
+            vel[b, 0] = 0.5 * vel[b, 0] + 0.5 * (u - pu if math.isfinite(pu) else 0.0)
+            vel[b, 1] = 0.5 * vel[b, 1] + 0.5 * (v - pv if math.isfinite(pv) else 0.0)
+            prev[b, 0] = u
+            prev[b, 1] = v
+        else:
+            vel[b, 0] = 0.0
+            vel[b, 1] = 0.0
+            prev[b, 0] = np.nan
+            prev[b, 1] = np.nan
+        if count[b] > 0:
+            usual[b] = 0.8 * usual[b] + 0.2 * count[b] if math.isfinite(usual[b]) else np.float64(count[b])
+
+    rel = np.zeros(nb)
+    for b in range(nb):
+        if count[b] >= n_min:
+            rel[b] = 1.0 - n_min / (np.float64(count[b]) + 1.0)
+    uv_full = np.empty((nb, 2))
+    for b in range(nb):
+        uv_full[b, 0] = (uv[b, 0] + 0.5) / scale - 0.5
+        uv_full[b, 1] = (uv[b, 1] + 0.5) / scale - 0.5
+    hands = _candidates(seen[0, : nseen[0]], ids[I_HEAD], ids[I_SHIRT], n_min, scale,
+                        cls, rx0, ry0, roi_w, roi_h, comps[0], comp_ox[0], comp_oy[0],
+                        p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
+                        span_lo, span_hi, x0, y0)
+    feet = _candidates(seen[1, : nseen[1]], np.int64(-1), ids[I_TROUSERS], n_min, scale,
+                       cls, rx0, ry0, roi_w, roi_h, comps[1], comp_ox[1], comp_oy[1],
+                       p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
+                       span_lo, span_hi, x0, y0)
+    fl = np.empty((nf, 4), np.int64)
+    for i in range(nf):
+        for c in range(4):
+            fl[i, c] = flags[i, c]
+    return uv_full, count, rel, fl, cuffs_uv, cuffs_count, hands, feet
+
+
+@_helper
+def _add_region_part(p, ci, i, blob, st, ox, oy, area, cx, cy,
+                     p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box):
+    """Part p: region label i (box from its stats, roi px) given to ``blob``."""
+    p_kind[p] = 0
+    p_class[p] = ci
+    p_label[p] = i
+    p_blob[p] = blob
+    p_count[p] = st[i, 4]
+    p_uv[p, 0] = cx
+    p_uv[p, 1] = cy
+    p_box[p, 0] = st[i, 0] + ox
+    p_box[p, 1] = st[i, 1] + oy
+    p_box[p, 2] = st[i, 0] + ox + st[i, 2]
+    p_box[p, 3] = st[i, 1] + oy + st[i, 3]
+
+
+@_helper
+def _kmeans(xs, ys, x0, y0, bs, pred, iters):
+    """Track2D._split: k-means of one region's pixels (roi px xs, ys; points at internal
+    px xs + x0, ys + y0) into blobs ``bs``, seeded at their predictions. Returns (the
+    cluster of each pixel, False when the centres end closer than 2 px)."""
+    k = bs.shape[0]
+    n = xs.shape[0]
+    X = np.empty(n)
+    Y = np.empty(n)
+    for t in range(n):
+        X[t] = np.float64(xs[t] + x0)
+        Y[t] = np.float64(ys[t] + y0)
+    cx = np.empty(k)
+    cy = np.empty(k)
+    for c in range(k):
+        cx[c] = pred[bs[c], 0]
+        cy[c] = pred[bs[c], 1]
+    lab = np.zeros(n, np.int64)
+    new = np.zeros(n, np.int64)
+    have = False
+    for _ in range(iters):
+        for t in range(n):
+            best = 0
+            db = (X[t] - cx[0]) ** 2 + (Y[t] - cy[0]) ** 2
+            for c in range(1, k):
+                d = (X[t] - cx[c]) ** 2 + (Y[t] - cy[c]) ** 2
+                if d < db:
+                    best, db = c, d
+            new[t] = best
+        if have:
+            same = True
+            for t in range(n):
+                if new[t] != lab[t]:
+                    same = False
+                    break
+            if same:
+                break
+        for t in range(n):
+            lab[t] = new[t]
+        have = True
+        for c in range(k):
+            m = 0
+            sx = 0.0
+            sy = 0.0
+            for t in range(n):
+                if lab[t] == c:
+                    m += 1
+                    sx += X[t]
+                    sy += Y[t]
+            if m:
+                cx[c] = sx / m
+                cy[c] = sy / m
+    sep = np.inf
+    for i in range(k):
+        for j in range(i + 1, k):
+            d = math.hypot(cx[i] - cx[j], cy[i] - cy[j])
+            sep = d if d < sep else sep
+    return lab, not sep < 2.0
+
+
+@_helper
+def _heuristic_labels(blob_ids, claimed, free, r_cx, r_cy, rect, ids):
+    """Track2D's _heuristic_labels for the unclaimed blobs and the regions ``free``.
+    Returns (blob, index into free) pairs, in the order the numpy path assigns them."""
+    out_b = np.empty(3, np.int64)
+    out_j = np.empty(3, np.int64)
+    no = 0
+    nfree = free.shape[0]
+    left = np.empty(nfree, np.int64)
+    nl = nfree
+    for q in range(nfree):
+        left[q] = q
+    head = ids[I_HEAD]
+    want_head = False
+    nside = 0
+    for a in range(blob_ids.shape[0]):
+        if not claimed[a]:
+            if blob_ids[a] == head:
+                want_head = True
+            else:
+                nside += 1
+    if want_head and nl:
+        best = 0
+        for q in range(1, nl):
+            if r_cy[free[left[q]]] < r_cy[free[left[best]]]:
+                best = q
+        out_b[no] = head
+        out_j[no] = left[best]
+        no += 1
+        for q in range(best, nl - 1):
+            left[q] = left[q + 1]
+        nl -= 1
+    if nside == 0 or nl == 0:
+        return out_b[:no], out_j[:no]
+    # left sorted by column, stable
+    for q in range(1, nl):
+        v = left[q]
+        p = q
+        while p > 0 and r_cx[free[left[p - 1]]] > r_cx[free[v]]:
+            left[p] = left[p - 1]
+            p -= 1
+        left[p] = v
+    for pair in range(2):
+        lb = ids[I_LH] if pair == 0 else ids[I_LF]
+        rb = ids[I_RH] if pair == 0 else ids[I_RF]
+        want = np.empty(2, np.int64)
+        nw = 0
+        for bb in (lb, rb):
+            for a in range(blob_ids.shape[0]):
+                if blob_ids[a] == bb and not claimed[a] and bb != head:
+                    want[nw] = bb
+                    nw += 1
+        if nw == 0:
+            continue
+        if nw == 2 and nl >= 2:
+            out_b[no] = rb  # the subject's right = image left for a subject facing us
+            out_j[no] = left[0]
+            no += 1
+            out_b[no] = lb
+            out_j[no] = left[nl - 1]
+            no += 1
+        elif nl >= 1:
+            j = left[0]
+            nearer_right = r_cx[free[j]] > (rect[0] + rect[2]) / 2
+            if (want[0] == lb) == nearer_right:
+                out_b[no] = want[0]
+                out_j[no] = j
+                no += 1
+    return out_b[:no], out_j[:no]
+
+
+@_helper
+def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
+               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0):
+    """Track2D._cuff of part p into p_cuff[p] (count, u, v internal px), once."""
+    if p_cuff[p, 0] >= 0:
+        return
+    r = span_lo.shape[0] // 2
+    wx0 = (0 if 0 > p_box[p, 0] - r else p_box[p, 0] - r)
+    wy0 = (0 if 0 > p_box[p, 1] - r else p_box[p, 1] - r)
+    wx1 = (roi_w if roi_w < p_box[p, 2] + r else p_box[p, 2] + r)
+    wy1 = (roi_h if roi_h < p_box[p, 3] + r else p_box[p, 3] + r)
+    if p_kind[p] == 0:
+        labels, label, lox, loy = comp, p_label[p], ox, oy
+    else:  # a share: its pixels as a label image of the window
+        labels = np.zeros((wy1 - wy0, wx1 - wx0), np.int64)
+        off, n = p_pix[p, 0], p_pix[p, 1]
+        for t in range(off, off + n):
+            if pix_c[t] == p_label[p]:
+                labels[pix_y[t] - wy0, pix_x[t] - wx0] = 1
+        label, lox, loy = np.int64(1), wx0, wy0
+    n, mu, mv = ring_mean(labels, label, lox, loy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi)
+    if n >= 2:
+        p_cuff[p, 0] = n
+        p_cuff[p, 1] = mu + x0
+        p_cuff[p, 2] = mv + y0
+    else:
+        p_cuff[p, 0] = 0
+
+
+@_helper
+def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy,
+                p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
+                span_lo, span_hi, x0, y0):
+    """Track2D._candidates: the largest four parts of n_min pixels or more (ties in the
+    order seen) other than ``exclude``'s, with their cuff points (class ``klass``)."""
+    keep = np.empty(seen.shape[0], np.int64)
+    n = 0
+    for q in range(seen.shape[0]):
+        p = seen[q]
+        if p_blob[p] != exclude and p_count[p] >= n_min:
+            # stable insertion by decreasing count
+            t = n
+            while t > 0 and p_count[keep[t - 1]] < p_count[p]:
+                keep[t] = keep[t - 1]
+                t -= 1
+            keep[t] = p
+            n += 1
+    n = (4 if 4 < n else n)
+    uv = np.empty((n, 2))
+    cnt = np.empty(n, np.int64)
+    cuv = np.empty((n, 2))
+    ccnt = np.empty(n, np.int64)
+    lab = np.empty(n, np.int64)
+    for q in range(n):
+        p = keep[q]
+        uv[q, 0] = (p_uv[p, 0] + 0.5) / scale - 0.5
+        uv[q, 1] = (p_uv[p, 1] + 0.5) / scale - 0.5
+        cnt[q] = p_count[p]
+        lab[q] = p_blob[p]
+        _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
+                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0)
+        if p_cuff[p, 0] > 0:
+            cuv[q, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
+            cuv[q, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
+        else:
+            cuv[q, 0] = np.nan
+            cuv[q, 1] = np.nan
+        ccnt[q] = np.int64(p_cuff[p, 0])
+    return uv, cnt, cuv, ccnt, lab

@@ -212,40 +212,6 @@ class _NumpyPixels:
         return n, mu, mv
 
 
-class _NumbaPixels:
-    """The same work as _NumpyPixels with the kernels of stages/_kernels.py, on the
-    window's classes ``cls`` ((H, W) int8) and the rectangle ``roi`` (x0, y0, x1, y1) in
-    it; every result is in roi px as there."""
-
-    __slots__ = ("tr", "cls", "roi", "shape")
-
-    def __init__(self, tr: "Track2D", cls: np.ndarray, roi) -> None:
-        self.tr, self.cls, self.roi = tr, cls, roi
-        self.shape = (roi[3] - roi[1], roi[2] - roi[0])
-
-    def torso(self) -> tuple[int, float, float]:
-        x0, y0, x1, y1 = self.roi
-        if self.tr._trunk_kernel is not None:
-            return _torso_numpy(self.cls[y0:y1, x0:x1], self.tr)
-        return self.tr._k.low_res_mean(self.cls, x0, y0, x1, y1, SHIRT)
-
-    def components(self, klass: int):
-        x0, y0, x1, y1 = self.roi
-        ox, oy, bw, _, _, comp, stats, cents = self.tr._k.class_components(self.cls, x0, y0, x1, y1, klass)
-        return None if bw == 0 else (ox, oy, comp, stats, cents)
-
-    def ring(self, part: _Part, klass: int, win) -> tuple[int, float, float]:
-        wx0, wy0, wx1, wy1 = win
-        if part.ys is None:
-            labels, label, (ox, oy) = part.comp, part.label, part.origin
-        else:  # a k-means share: its pixels as a label image of the window
-            labels = part.mask(wx0, wy0, wx1, wy1).astype(np.int32)
-            label, ox, oy = 1, wx0, wy0
-        tr = self.tr
-        return tr._k.ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, self.cls, self.roi[0], self.roi[1],
-                               klass, tr._span_lo, tr._span_hi)
-
-
 class Track2D:
     """The 2DPM stage for one camera: ``open`` once, ``process`` each frame.
 
@@ -349,13 +315,28 @@ class Track2D:
                 if on.size != on[-1] - on[0] + 1:
                     raise ValueError("cuff element: expected one run of columns per row")
                 self._span_lo[i], self._span_hi[i] = on[0] - self._cuff_r, on[-1] - self._cuff_r
+        cfg = self.cfg
+        if cfg.kmeans_iters < 1:
+            raise ValueError(f"config.kmeans_iters: expected >= 1, got {cfg.kmeans_iters}")
+        params = np.zeros(6)
+        params[[_kernels.P_GATE, _kernels.P_JUMP, _kernels.P_MIN_REGION, _kernels.P_N_MIN, _kernels.P_ITERS, _kernels.P_SCALE]] = (
+            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale)
+        self._params = params
+        ids = np.zeros(10, np.int64)
+        for i, v in ((_kernels.I_SKIN, SKIN), (_kernels.I_SHIRT, SHIRT), (_kernels.I_TROUSERS, TROUSERS),
+                     (_kernels.I_SOCKS, SOCKS), (_kernels.I_TORSO, BLOB_INDEX["torso"]), (_kernels.I_HEAD, BLOB_INDEX["head"]),
+                     (_kernels.I_LH, BLOB_INDEX["left_hand"]), (_kernels.I_RH, BLOB_INDEX["right_hand"]),
+                     (_kernels.I_LF, BLOB_INDEX["left_foot"]), (_kernels.I_RF, BLOB_INDEX["right_foot"])):
+            ids[i] = v
+        self._ids = ids
+        self._no_prior = np.zeros((0, 2))
         # warm-up: the same argument types as in process (C-contiguous arrays, ints, bools)
         f = self._crop_factor or 1
         tiny = np.zeros((f, 3 * f), np.uint8)
         cls, _, _ = _kernels.find_body(tiny, f, 0, 0, 1, 1, *self._bg_args)
-        _kernels.class_components(cls, 0, 0, 1, 1, 0)
-        _kernels.low_res_mean(cls, 0, 0, 1, 1, 0)
-        _kernels.ring_mean(np.zeros((1, 1), np.int32), 1, 0, 0, 0, 0, 1, 1, cls, 0, 0, 0, self._span_lo, self._span_hi)
+        nb = len(BLOBS)
+        _kernels.track_view(cls, 0, 0, 1, 1, np.zeros(4, np.int64), self._no_prior, np.full((nb, 2), np.nan),
+                            np.zeros((nb, 2)), np.full(nb, np.nan), self._params, self._ids, self._span_lo, self._span_hi)
 
     def close(self) -> None:
         self._open = False
@@ -462,21 +443,26 @@ class Track2D:
             return self._empty(frame, t_us, ("no_frame",))
         if image.shape[:2] != (self.full_h, self.full_w):
             raise ValueError(f"image: expected {(self.full_h, self.full_w)} px, got {image.shape[:2]}")
+        if prior_uv is not None:
+            prior_uv = np.asarray(prior_uv, dtype=np.float64)
+            if prior_uv.shape != (nb, 2):
+                raise ValueError(f"prior_uv: expected ({nb}, 2), got {prior_uv.shape}")
         pixels, (ox, oy), rect = self._find_body(image)
         if rect is None:
             self.reset()
             return self._empty(frame, t_us, ("no_person",))
         self._rect = rect
         x0, y0, x1, y1 = rect  # bounding_rect's x1, y1 are exclusive
+        s = 1 / self.scale
+        rect_full = (int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s))
         if self._numba:
-            px = _NumbaPixels(self, pixels, (x0 - ox, y0 - oy, x1 - ox, y1 - oy))
-        else:
-            small, fg = pixels
-            cls = self.lut.identify(small[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
-            if not self._identity:
-                cls = self._remap[cls.astype(np.intp) + 1]
-            np.copyto(cls, -1, where=~fg[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
-            px = _NumpyPixels(self, cls)
+            return self._track_numba(frame, t_us, pixels, (x0 - ox, y0 - oy, x1 - ox, y1 - oy), rect, rect_full, prior_uv)
+        small, fg = pixels
+        cls = self.lut.identify(small[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
+        if not self._identity:
+            cls = self._remap[cls.astype(np.intp) + 1]
+        np.copyto(cls, -1, where=~fg[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
+        px = _NumpyPixels(self, cls)
 
         uv = np.full((nb, 2), np.nan)
         count = np.zeros(nb, np.int64)
@@ -493,7 +479,7 @@ class Track2D:
         # prediction per blob, internal px
         pred = self.prev + self.vel
         if prior_uv is not None:
-            pu = self._to_internal(np.asarray(prior_uv, dtype=np.float64))
+            pu = self._to_internal(prior_uv)
             pred = np.where(np.isfinite(pu), pu, pred)
 
         # (3)+(4) skin and sock blobs
@@ -523,11 +509,25 @@ class Track2D:
         rel = reliability(count, self.cfg.n_min)
         uv_full = self._to_full(uv)
         blobs = Blobs2D(frame, t_us, self.name, uv_full, count, rel, tuple(flags))
-        s = 1 / self.scale
-        rect_full = (int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s))
         hands = self._candidates(regions[SKIN], px, SHIRT, (x0, y0), exclude=BLOB_INDEX["head"])
         feet = self._candidates(regions[SOCKS], px, TROUSERS, (x0, y0))
         return Tracked2D(blobs, self._to_full(cuffs_uv), cuffs_count, rect_full, hands, feet)
+
+    def _track_numba(self, frame, t_us, cls, roi, rect, rect_full, prior_uv) -> Tracked2D:
+        """§3 steps 2-4 with stages/_kernels.track_view (the same decisions as the rest of
+        ``process``, which is the numpy path's)."""
+        k = self._k
+        prior = self._no_prior if prior_uv is None else prior_uv
+        uv, count, rel, fl, cuv, ccnt, hands, feet = k.track_view(
+            cls, roi[0], roi[1], roi[2], roi[3], np.array(rect, np.int64), prior, self.prev, self.vel,
+            self.usual_area, self._params, self._ids, self._span_lo, self._span_hi,
+        )
+        flags = tuple(
+            ("merged:" + "+".join(BLOBS[b] for b in row[1:] if b >= 0)) if row[0] == k.FLAG_MERGED else f"jump:{BLOBS[row[1]]}"
+            for row in fl.tolist()
+        )
+        blobs = Blobs2D(frame, t_us, self.name, uv, count, rel, flags)
+        return Tracked2D(blobs, cuv, ccnt, rect_full, Candidates(*hands), Candidates(*feet))
 
     def _update_state(self, uv: np.ndarray, count: np.ndarray) -> None:
         """Tracking state after a frame: velocity (half the last step plus half the old
