@@ -84,20 +84,26 @@ def find_video(videos_dir: Path, cam: str) -> Path | None:
     return None
 
 
+def _open_video(path: Path):
+    """(container, first video stream) of a video file; InputError when it has none."""
+    try:
+        container = av.open(str(path))
+    except (av.error.FFmpegError, OSError) as exc:
+        raise InputError(path, f"cannot open video ({exc.__class__.__name__}: {exc})") from None
+    if not container.streams.video:
+        container.close()
+        raise InputError(path, "no video stream in file")
+    return container, container.streams.video[0]
+
+
 def count_frames(path: Path) -> int:
     """Number of decodable frames of a video file or PNG folder."""
     path = Path(path)
     if path.is_dir():
         return len(sorted(path.glob("*.png")))
     # Count packets without decoding them (a decode pass would double the run time).
-    try:
-        container = av.open(str(path))
-    except (av.error.FFmpegError, OSError) as exc:
-        raise InputError(path, f"cannot open video ({exc.__class__.__name__}: {exc})") from None
+    container, stream = _open_video(path)
     with container:
-        if not container.streams.video:
-            raise InputError(path, "no video stream in file")
-        stream = container.streams.video[0]
         return sum(1 for packet in container.demux(stream) if packet.size > 0)
 
 
@@ -113,14 +119,8 @@ def iter_frames(path: Path) -> Iterator[np.ndarray]:
         for p in sorted(path.glob("*.png")):
             yield cv2.imread(str(p), cv2.IMREAD_COLOR)
         return
-    try:
-        container = av.open(str(path))
-    except (av.error.FFmpegError, OSError) as exc:
-        raise InputError(path, f"cannot open video ({exc.__class__.__name__}: {exc})") from None
+    container, stream = _open_video(path)
     with container:
-        if not container.streams.video:
-            raise InputError(path, "no video stream in file")
-        stream = container.streams.video[0]
         stream.thread_type = "AUTO"
         try:
             for frame in container.decode(stream):
