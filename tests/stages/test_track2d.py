@@ -249,3 +249,196 @@ def test_foreground_mask_window_and_pre_test(background):
         object.__setattr__(background, "_pre_ok", True)
     with pytest.raises(ValueError, match="window"):
         foreground_mask(background, small, window=(0, 0, 400, 10))
+
+
+# -- the numba kernels (stages/_kernels.py) against the numpy path ------------------------
+#
+# Track2DConfig(kernel="numba") (the default) and kernel="numpy" must give the same
+# results, bit for bit: every field of Tracked2D is compared exactly (NaN == NaN).
+
+
+def assert_same_tracked(a, b, where: str) -> None:
+    for name in ("uv", "count", "reliability"):
+        np.testing.assert_array_equal(getattr(a.blobs, name), getattr(b.blobs, name), err_msg=f"{where}: blobs.{name}")
+    assert a.blobs.flags == b.blobs.flags, f"{where}: {a.blobs.flags} vs {b.blobs.flags}"
+    np.testing.assert_array_equal(a.cuffs_uv, b.cuffs_uv, err_msg=f"{where}: cuffs_uv")
+    np.testing.assert_array_equal(a.cuffs_count, b.cuffs_count, err_msg=f"{where}: cuffs_count")
+    assert a.rect == b.rect, f"{where}: rect {a.rect} vs {b.rect}"
+    for kind in ("hands", "feet"):
+        ca, cb = getattr(a, kind), getattr(b, kind)
+        assert (ca is None) == (cb is None), f"{where}: {kind}"
+        if ca is None:
+            continue
+        for name in ("uv", "count", "cuff_uv", "cuff_count", "label"):
+            x, y = getattr(ca, name), getattr(cb, name)
+            assert x.dtype == y.dtype and x.shape == y.shape, f"{where}: {kind}.{name} {x.shape} {y.shape}"
+            np.testing.assert_array_equal(x, y, err_msg=f"{where}: {kind}.{name}")
+
+
+def run_both(lut, background, frames, size=SIZE, priors=None, **cfg):
+    """Track ``frames`` with both kernels; returns the numba tracker (for its counters)."""
+    fast = Track2D().open("cam0", size, lut, background, Track2DConfig(kernel="numba", **cfg))
+    ref = Track2D().open("cam0", size, lut, background, Track2DConfig(kernel="numpy", **cfg))
+    for f, img in enumerate(frames):
+        prior = None if priors is None else priors[f]
+        assert_same_tracked(fast.process(f, f, img, prior), ref.process(f, f, img, prior), f"frame {f}")
+    return fast
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """A short studio session rendered by ``blobmocap synth --images`` (0.5 s of the
+    shipped walk, 2 cameras): (rig, lut, backgrounds, frames[camera][frame])."""
+    from pathlib import Path
+
+    from blobmocap.cli import main
+    from blobmocap.io.video import iter_frames
+    from blobmocap.runtime.offline import RunSummary, load_pipeline_inputs
+
+    clip = Path(__file__).resolve().parents[2] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
+    out = tmp_path_factory.mktemp("synth") / "session"
+    assert main(["synth", "--bvh", str(clip), "--out", str(out), "--cameras", "2", "--seconds", "0.5",
+                 "--images", "--quiet"]) == 0
+    _, rig, _, sources, n, lut, backgrounds = load_pipeline_inputs(out, RunSummary())
+    return rig, lut, backgrounds, [list(iter_frames(p))[:n] for p in sources]
+
+
+def test_kernels_agree_on_rendered_frames(rendered):
+    rig, lut, backgrounds, frames = rendered
+    for cam, imgs in zip(rig, frames):
+        fast = run_both(lut, backgrounds[cam.name], imgs, size=cam.size)
+        assert fast.windowed >= len(imgs) - 2  # the window path is the one exercised
+        # the whole-frame path, and predictions handed in (prior_uv) with gaps
+        rng = np.random.default_rng(7)
+        priors = []
+        for f in range(len(imgs)):
+            p = np.full((len(BLOBS), 2), np.nan)
+            p[1:] = (200.0, 150.0) + rng.normal(0, 60, (len(BLOBS) - 1, 2))
+            p[rng.random(len(BLOBS)) < 0.3] = np.nan
+            priors.append(p)
+        run_both(lut, backgrounds[cam.name], imgs, size=cam.size, window_px=None)
+        run_both(lut, backgrounds[cam.name], imgs, size=cam.size, priors=priors)
+
+
+def test_kernels_agree_on_merges_splits_and_lost_frames(lut, background):
+    """The rarer paths: a hand crossing the head (k-means splits, merged flags), a frame
+    without a person, a missing frame, a person appearing again; and a model whose
+    integer pre-test is off (every pixel gets the float tests)."""
+    body = default_body()
+    head = np.array(body["head"], float)
+    start = np.array(body["right_hand"], float)
+    frames = []
+    for f in range(16):
+        hand = start + (head + (-14.0, 16.0) - start) * min(f / 10, 1.0)
+        frames.append(render(dict(body, right_hand=tuple(int(round(v)) for v in hand)), seed=41 + f)[0])
+    frames[12] = render(None, seed=90)[0]
+    frames[13] = None
+    run_both(lut, background, frames)
+    object.__setattr__(background, "_pre_ok", False)
+    try:
+        run_both(lut, background, frames[:4])
+    finally:
+        object.__setattr__(background, "_pre_ok", True)
+
+
+def test_kernels_agree_at_a_non_integer_scale(lut):
+    """800x600 frames tracked at 320x240: the frame is resized whole (cv2), the kernels
+    then work on the internal image (factor 1)."""
+    big = ImageSize(600, 800)
+    to_big = lambda img: cv2.resize(img, (800, 600), interpolation=cv2.INTER_LINEAR)  # noqa: E731
+    shots = [cv2.resize(to_big(render(None, seed=s)[0]), (320, 240), interpolation=cv2.INTER_AREA) for s in (1, 2, 3)]
+    bg = learn_background(shots)
+    frames = [to_big(render(default_body(dx=4 * f), seed=70 + f)[0]) for f in range(4)]
+    run_both(lut, bg, frames, size=big)
+
+
+def test_kernel_connected_components_match_opencv():
+    """class_components: cv2.connectedComponentsWithStatsWithAlgorithm(8, CCL_GRANA) on the
+    class's bounding box — the same labels (OpenCV's numbering), stats and centroids."""
+    from blobmocap.stages import _kernels
+
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        h, w = rng.integers(1, 40, 2)
+        m = rng.random((h, w)) < rng.random() * 0.7
+        if trial % 2:
+            m = cv2.dilate(m.astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool) & (rng.random((h, w)) < 0.9)
+        cls = np.where(m, 2, rng.integers(-1, 2, (h, w))).astype(np.int8)
+        ox, oy, bw, bh, n, labels, stats, cents = _kernels.class_components(cls, 0, 0, w, h, 2)
+        x, y, ww, hh = cv2.boundingRect(m.astype(np.uint8))
+        assert (ox, oy, bw, bh) == (x, y, ww, hh)
+        if ww == 0:
+            continue
+        n2, lab2, st2, c2 = cv2.connectedComponentsWithStatsWithAlgorithm(
+            m[y : y + hh, x : x + ww].astype(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
+        assert n == n2
+        np.testing.assert_array_equal(labels, lab2)
+        np.testing.assert_array_equal(stats[1:], st2[1:])
+        np.testing.assert_array_equal(cents[1:], c2[1:])
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_kernel_opening_matches_opencv(n):
+    """The opening of run masks: cv2.morphologyEx(MORPH_OPEN, ones((n, n))) with OpenCV's
+    default borders, odd and even elements."""
+    from blobmocap.stages import _kernels
+
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        h, w = rng.integers(1, 40, 2)
+        m = rng.random((h, w)) < rng.random()
+        starts, ends, rows = [], [], [0]
+        for y in range(h):
+            d = np.diff(np.concatenate([[0], m[y].astype(np.int8), [0]]))
+            starts += np.flatnonzero(d == 1).tolist()
+            ends += np.flatnonzero(d == -1).tolist()
+            rows.append(len(starts))
+        runs = _kernels._open_runs(np.array(starts, np.int64), np.array(ends, np.int64), np.array(rows, np.int64), w, n)
+        want = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, np.ones((n, n), np.uint8)) > 0
+        np.testing.assert_array_equal(_kernels.runs_to_mask(runs, h, w), want)
+
+
+def test_kernel_foreground_matches_foreground_mask(rendered):
+    """find_body's foreground (resize, pre-test, float tests, opening) and rectangle
+    against cv2.resize + background.foreground_mask + bounding_rect, whole frame and
+    windows."""
+    from blobmocap.stages import _kernels
+
+    rig, lut, backgrounds, frames = rendered
+    tr = Track2D().open(rig[0].name, rig[0].size, lut, backgrounds[rig[0].name])
+    bg = backgrounds[rig[0].name]
+    for img in frames[0][::4]:
+        small = cv2.resize(img, (320, 240), interpolation=cv2.INTER_AREA)
+        for win in ((0, 0, 320, 240), (60, 20, 260, 240), (101, 7, 233, 199)):
+            x0, y0, x1, y1 = win
+            want = foreground_mask(bg, small[y0:y1, x0:x1], window=None if win == (0, 0, 320, 240) else win)
+            cls, rect, runs = _kernels.find_body(img.reshape(480, -1), 2, x0, y0, x1, y1, *tr._bg_args)
+            np.testing.assert_array_equal(_kernels.runs_to_mask(runs, y1 - y0, x1 - x0), want)
+            r = bounding_rect(want, gap_px=tr._gap)
+            assert (rect if rect[2] else None) == (None if r is None else tuple(r))
+
+
+def test_kernels_compile_without_a_writable_cache(tmp_path):
+    """Where neither the package folder nor numba's user cache can be written (a
+    read-only install), the kernels are compiled per process: no error, no warning."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from blobmocap.stages import _kernels
+
+    shutil.copy(_kernels.__file__, tmp_path / "kernels_copy.py")
+    (tmp_path / "__pycache__").write_text("")  # a file: numba cannot make its cache folder
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / ".cache").write_text("")  # nor the user-wide one
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update(HOME=str(home), XDG_CACHE_HOME=str(home / ".cache" / "x"), PYTHONWARNINGS="always")
+    code = ("import numpy as np, kernels_copy as k\n"
+            "cls = np.array([[1, 0, 1], [1, 1, 0]], np.int8)\n"
+            "print(k.low_res_mean(cls, 0, 0, 3, 2, 1))\n")
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "(2, 0.5, 0.0)"
+    assert "Warning" not in res.stderr and "Error" not in res.stderr, res.stderr

@@ -1,9 +1,12 @@
-"""Numba kernels of the 2DPM (stages/track2d.py, METHOD.md §3 steps 1-3): the per-pixel
-work of one view in a few compiled passes instead of a chain of numpy / OpenCV calls.
+"""Numba kernels of the 2DPM (stages/track2d.py, METHOD.md §3 steps 1-4): the work of
+one view in two compiled calls, ``find_body`` (step 1: resize, background subtraction,
+opening, rectangle, colour classes) and ``track_view`` (steps 2-4: torso, regions,
+blobs, cuff points, candidates, tracking state), instead of a chain of numpy / OpenCV
+calls and Python bookkeeping.
 
-Each kernel reproduces, bit for bit, what the numpy path of Track2D computes with
-OpenCV and numpy (``Track2DConfig(kernel="numpy")``; tests/stages/test_track2d.py
-compares the two):
+They reproduce, bit for bit, what the numpy path of Track2D computes
+(``Track2DConfig(kernel="numpy")``; tests/stages/test_track2d.py compares the two on
+rendered sessions and on the rarer paths, and each piece against OpenCV):
 
 - the 2x2 area resize is OpenCV's INTER_AREA for an integer factor of 2 on uint8:
   ``(a + b + c + d + 2) >> 2`` per channel;
@@ -16,11 +19,26 @@ compares the two):
   regions in the order of the first 2x2 block (of the labelled image, in raster order of
   blocks) that holds a pixel of theirs, and so do these; their statistics are OpenCV's
   (box, area, centroid = sum / area);
-- means over a mask are cv2.mean's: sum x (1 / n).
+- means over a mask are cv2.mean's: sum x (1 / n);
+- the grouping, k-means, heuristics and candidates are Track2D's, with the same float64
+  arithmetic in the same order, first-of-equals on ties and stable sorts. (One
+  difference that cannot matter in practice: the k-means separation test uses libm's
+  hypot, the numpy path Python's math.hypot; they could differ in the last bit, which
+  flips the test only for centres exactly 2 px apart.)
 
-The kernels are compiled on first use and cached next to this file (``cache=True``);
-where that folder (and numba's user-wide cache) is not writable they are compiled
-without a cache, once per process. ``warm_up`` compiles them on a tiny input.
+Compilation: the kernels are compiled on first use and cached next to this file
+(``cache=True``; where that folder is read-only numba uses its user-wide cache, and
+where no cache folder is writable at all they are compiled once per process, see
+``_jit``). From the cache they load in about 0.3 s; compiling them takes about 25 s
+(numba's type inference dominates). Track2D.open calls them once on a tiny input.
+Writing them: integer arguments that may be Python literals make numba compile extra
+specialisations of the callee (hence the ``np.int64(0)`` initialisations), builtin
+min/max on mixed integer types cost seconds of type inference (hence the conditional
+expressions), slice assignment and np.argsort a few seconds each (hence the loops).
+
+Speed (one core, 640x480 frames): about 0.25 ms for find_body on a ~30 000-pixel
+window (its reads of the frame, from memory, are a fifth of that) and 0.06 ms for
+track_view, against about 1.5 ms per view for the numpy path.
 """
 
 from __future__ import annotations
@@ -124,7 +142,7 @@ def _load_u32(typingctx, arr, idx):
 # -- §3 step 1: resize, background test, opening, colour classes, rectangle ------------
 #
 # Foreground masks are kept as runs: per row, the maximal spans [start, end) of
-# foreground pixels, in CSR form (starts, ends: (N,) int32; row_ptr: (h + 1,) int64,
+# foreground pixels, in CSR form (starts, ends: (N,) int64; row_ptr: (h + 1,) int64,
 # row y's runs are row_ptr[y]..row_ptr[y + 1]). The body is a few runs a row, so the
 # opening and the labelling cost per run, not per pixel.
 
@@ -147,9 +165,9 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
     table : ``lut_table``'s table, bits the ColourLUT's bits; remap : (K + 1,) int8 LUT
         class → COLOR_CLASSES class (index cls + 1), applied when use_remap.
 
-    Returns (cls, rect, runs): cls (h, w) int8 the class of each foreground pixel of the
-    window, -1 elsewhere; rect (x0, y0, x1, y1) window px, bounding_rect's (x1 == 0: no
-    foreground); runs (starts, ends, row_ptr), the foreground mask
+    Returns (cls, rect, runs): rect (x0, y0, x1, y1) window px, bounding_rect's (x1 == 0:
+    no foreground); cls (y1 - y0, x1 - x0) int8 the class of each foreground pixel of
+    the rectangle, -1 elsewhere; runs (starts, ends, row_ptr), the foreground mask
     (foreground_mask(..., window=...)'s).
 
     Speed: the dense steps are loops over contiguous row slices indexed by the loop
@@ -163,19 +181,14 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
     """
     h = wy1 - wy0
     w = wx1 - wx0
-    cls = np.empty((h, w), np.int8)
-    for y in range(h):
-        for x in range(w):
-            cls[y, x] = -1
     two = np.float32(2.0)
-    px = np.zeros((h, 4 * w), np.uint8)  # the window's pixels, B G R 0 (a uint32 each)
+    px = np.empty((h, 4 * w), np.uint8)  # the window's pixels, B G R 0 (a uint32 each)
     v = np.empty(6 * w, np.uint16)  # a row pair's vertical sums
-    sums = np.zeros(6 * w, np.uint16)  # and 2x2 sums
     p6 = np.zeros(6 * w + 8, np.uint8)  # the pixels in the row pair's lanes (8 bytes slack)
-    dd = np.zeros(4 * w, np.uint8)  # |pixel - mean| per channel
-    nw = (w + 7) // 8
-    flag = np.zeros(8 * nw, np.uint8)  # per pixel: the pre-test passed
-    cand = np.empty(8 * nw, np.int64)  # the compaction below writes one past each kept pixel
+    nw = (w + 1) // 2  # 8-byte words of the lanes, two pixels each
+    over = np.zeros(8 * nw, np.uint8)  # per lane of px: the pre-test passed
+    cand = np.empty(w, np.int64)
+    tt = np.empty(4 * w, np.uint8)  # a row's pre-test bounds per lane
     cap = h * ((w + 1) // 2) + 1
     rs = np.empty(cap, np.int64)
     re = np.empty(cap, np.int64)
@@ -196,9 +209,7 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
             for k in range(6 * w):
                 v[k] = np.uint16(r0[k]) + np.uint16(r1[k])
             for k in range(6 * w - 3):
-                sums[k] = v[k] + v[k + 3]
-            for k in range(6 * w):
-                p6[k] = np.uint8((sums[k] + np.uint16(2)) >> np.uint16(2))
+                p6[k] = np.uint8((v[k] + v[k + 3] + np.uint16(2)) >> np.uint16(2))
             # pixel x is lanes 6x..6x+2: one unaligned 4-byte load, alpha cleared
             for x in range(w):
                 _store_u32(q, 4 * x, _load_u32(p6, 6 * x) & np.uint32(0xFFFFFF))
@@ -209,22 +220,33 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
             q[4 * (w - 1)] = r0[3 * (w - 1)]  # the last without reading past the row
             q[4 * (w - 1) + 1] = r0[3 * (w - 1) + 1]
             q[4 * (w - 1) + 2] = r0[3 * (w - 1) + 2]
+            q[4 * (w - 1) + 3] = 0
         n = 0
         if use_pre:
+            # per lane: |pixel - mean| > bound (the pixel's bound, lane 3 of its model, in
+            # lanes 0-2 and 255 in lane 3 first: an index like k | 3 would not vectorise)
+            for x in range(w):
+                t = m[4 * x + 3]
+                tt[4 * x] = t
+                tt[4 * x + 1] = t
+                tt[4 * x + 2] = t
+                tt[4 * x + 3] = 255
             for k in range(4 * w):
                 a = q[k]
                 b = m[k]
-                dd[k] = np.uint8(a - b) if a >= b else np.uint8(b - a)
-            for x in range(w):
-                d0, d1, d2_ = dd[4 * x], dd[4 * x + 1], dd[4 * x + 2]
-                d01 = d0 if d0 > d1 else d1
-                flag[x] = np.uint8((d01 if d01 > d2_ else d2_) > m[4 * x + 3])
+                d = np.uint8(a - b) if a >= b else np.uint8(b - a)
+                over[k] = np.uint8(d > tt[k])
+            # the pixels with a lane passed: 8-byte words of two pixels, most of them 0
             for i in range(nw):
-                if _load_u64(flag, 8 * i) == 0:
+                word = _load_u64(over, 8 * i)
+                if word == 0:
                     continue
-                for x in range(8 * i, 8 * i + 8):
-                    cand[n] = x
-                    n += flag[x]  # flag is 0 past w
+                if word & np.uint64(0xFFFFFFFF):
+                    cand[n] = 2 * i
+                    n += 1
+                if word >> np.uint64(32):  # (over is 0 past the last pixel)
+                    cand[n] = 2 * i + 1
+                    n += 1
         else:
             for x in range(w):
                 cand[x] = x
@@ -257,21 +279,29 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                 last = x + 1
         rp[y + 1] = nr
     empty = np.zeros(0, np.int64)
+    none = np.zeros((0, 0), np.int8)
     if nr == 0:
-        return cls, (0, 0, 0, 0), (empty, empty, rp)
+        return none, (0, 0, 0, 0), (empty, empty, rp)
     if open_px > 1:
         rs, re, rp = _open_runs(rs, re, rp, w, open_px)
         if rp[h] == 0:
-            return cls, (0, 0, 0, 0), (empty, empty, rp)
-    # classes of the foreground pixels
-    for y in range(h):
-        c = cls[y]
+            return none, (0, 0, 0, 0), (empty, empty, rp)
+    rect = _group_rect(rs, re, rp, w, gap)
+    # the classes of the foreground pixels in the rectangle (the rest is never asked)
+    x0, y0, x1, y1 = rect
+    cls = np.empty((y1 - y0, x1 - x0), np.int8)
+    for y in range(y1 - y0):
+        for x in range(x1 - x0):
+            cls[y, x] = -1
+    for y in range(y0, y1):
+        c = cls[y - y0]
         qq = px[y]
         for j in range(rp[y], rp[y + 1]):
-            for x in range(rs[j], re[j]):
+            a = rs[j] if rs[j] > x0 else x0
+            b = re[j] if re[j] < x1 else x1
+            for x in range(a, b):
                 k = table[_lut_index(_load_u32(qq, 4 * x), bits)]
-                c[x] = remap[k + 1] if use_remap else k
-    rect = _group_rect(rs, re, rp, w, gap)
+                c[x - x0] = remap[k + 1] if use_remap else k
     return cls, rect, (rs, re, rp)
 
 
@@ -350,8 +380,9 @@ def _open_runs(rs, re, rp, w, n):
                 k += 1
         hp[y + 1] = k
     # 2. erosion along the columns: the intersection of rows y + d inside the image
-    es = np.empty(k + h + 1, np.int64)
-    ee = np.empty(k + h + 1, np.int64)
+    # (the intersection of n lists of a + b + ... runs has fewer than a + b + ... runs)
+    es = np.empty(n * k + h + 1, np.int64)
+    ee = np.empty(n * k + h + 1, np.int64)
     ep = np.zeros(h + 1, np.int64)
     # two run buffers, used in turn (swapping array variables in a loop costs numba
     # reference counting on every iteration)
@@ -385,10 +416,13 @@ def _open_runs(rs, re, rp, w, n):
     for y in range(h):
         first = m
         for j in range(ep[y], ep[y + 1]):
-            s = (0 if 0 > es[j] - hi else es[j] - hi)
-            e = (w if w < ee[j] - lo else ee[j] - lo)
+            s = es[j] - hi
+            s = s if s > 0 else 0
+            e = ee[j] - lo
+            e = e if e < w else w
             if m > first and s <= de[m - 1]:  # touches the previous run: merge
-                de[m - 1] = (e if e > de[m - 1] else de[m - 1])
+                if e > de[m - 1]:
+                    de[m - 1] = e
             else:
                 ds[m] = s
                 de[m] = e
@@ -422,8 +456,8 @@ def _intersect(buf_s, buf_e, cur, na, bs, be, b0, b1):
     o = 1 - cur
     i, j, n = 0, b0, 0
     while i < na and j < b1:
-        s = (bs[j] if bs[j] > buf_s[cur, i] else buf_s[cur, i])
-        e = (be[j] if be[j] < buf_e[cur, i] else buf_e[cur, i])
+        s = bs[j] if bs[j] > buf_s[cur, i] else buf_s[cur, i]
+        e = be[j] if be[j] < buf_e[cur, i] else buf_e[cur, i]
         if s < e:
             buf_s[o, n] = s
             buf_e[o, n] = e
@@ -449,7 +483,8 @@ def _union(buf_s, buf_e, cur, na, bs, be, b0, b1):
             s, e = bs[j], be[j]
             j += 1
         if n > 0 and s <= buf_e[o, n - 1]:
-            buf_e[o, n - 1] = (e if e > buf_e[o, n - 1] else buf_e[o, n - 1])
+            if e > buf_e[o, n - 1]:
+                buf_e[o, n - 1] = e
         else:
             buf_s[o, n] = s
             buf_e[o, n] = e
@@ -484,8 +519,8 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
     CCL_GRANA's order on the box whose pixel (0, 0) is (bx0, by0) (see the module
     docstring).
 
-    Returns (n, lab (runs,) int32 label of each run of those rows (1..n, in run order
-    from rp[y0]), stats (n + 1, 5) int32 [left, top, width, height, area] box px (row 0
+    Returns (n, lab (runs,) int64 label of each run of those rows (1..n, in run order
+    from rp[y0]), stats (n + 1, 5) int64 [left, top, width, height, area] box px (row 0
     unused), sums (n + 1, 2) int64 of the box px x and y).
     """
     r0, r1 = rp[y0], rp[y1]
@@ -562,10 +597,14 @@ def _label_runs(rs, re, rp, y0, y1, bx0, by0):
             stats[c, 4] += n
             sums[c, 0] += (s + e - 1) * n // 2
             sums[c, 1] += yb * n
-            lx0[c] = (s if s < lx0[c] else lx0[c])
-            lx1[c] = (e if e > lx1[c] else lx1[c])
-            ly0[c] = (yb if yb < ly0[c] else ly0[c])
-            ly1[c] = (yb + 1 if yb + 1 > ly1[c] else ly1[c])
+            if s < lx0[c]:
+                lx0[c] = s
+            if e > lx1[c]:
+                lx1[c] = e
+            if yb < ly0[c]:
+                ly0[c] = yb
+            if yb + 1 > ly1[c]:
+                ly1[c] = yb + 1
     for c in range(1, nc + 1):
         stats[c, 0] = lx0[c]
         stats[c, 1] = ly0[c]
@@ -585,10 +624,10 @@ def _group_rect(rs, re, rp, w, gap):
     x0, x1 = w, np.int64(0)
     for y in range(h):
         if rp[y + 1] > rp[y]:
-            y0 = (y if y < y0 else y0)
+            y0 = y if y < y0 else y0
             y1 = y + 1
-            x0 = (rs[rp[y]] if rs[rp[y]] < x0 else x0)
-            x1 = (re[rp[y + 1] - 1] if re[rp[y + 1] - 1] > x1 else x1)
+            x0 = rs[rp[y]] if rs[rp[y]] < x0 else x0
+            x1 = re[rp[y + 1] - 1] if re[rp[y + 1] - 1] > x1 else x1
     n, _, st, _ = _label_runs(rs, re, rp, y0, y1, x0, y0)
     if n == 1:
         return x0, y0, x1, y1
@@ -615,8 +654,10 @@ def _group_rect(rs, re, rp, w, gap):
             if math.hypot(dx, dy) <= gap:
                 inside[i] = True
                 added = True
-                nx0, ny0 = (l if l < nx0 else nx0), (t if t < ny0 else ny0)
-                nx1, ny1 = (r if r > nx1 else nx1), (b if b > ny1 else ny1)
+                nx0 = l if l < nx0 else nx0
+                ny0 = t if t < ny0 else ny0
+                nx1 = r if r > nx1 else nx1
+                ny1 = b if b > ny1 else ny1
         if not added:
             return bx0 + x0, by0 + y0, bx1 + x0, by1 + y0
         bx0, by0, bx1, by1 = nx0, ny0, nx1, ny1
@@ -628,7 +669,7 @@ def class_components(cls, rx0, ry0, rx1, ry1, klass):
     (h, w) int8) and cv2.connectedComponentsWithStatsWithAlgorithm(8, CV_32S, CCL_GRANA)
     on that box.
 
-    Returns (ox, oy, bw, bh, n + 1, labels (bh, bw) int32, stats (n + 1, 5) int32,
+    Returns (ox, oy, bw, bh, n + 1, labels (bh, bw) int64, stats (n + 1, 5) int64,
     centroids (n + 1, 2) float64), box and roi px; bw == 0 when there is no such pixel.
     """
     hh = ry1 - ry0
@@ -653,9 +694,9 @@ def class_components(cls, rx0, ry0, rx1, ry1, klass):
             re[nr] = x
             nr += 1
         if nr > rp[y]:
-            x0 = (rs[rp[y]] if rs[rp[y]] < x0 else x0)
-            x1 = (re[nr - 1] if re[nr - 1] > x1 else x1)
-            y0 = (y if y < y0 else y0)
+            x0 = rs[rp[y]] if rs[rp[y]] < x0 else x0
+            x1 = re[nr - 1] if re[nr - 1] > x1 else x1
+            y0 = y if y < y0 else y0
             y1 = y + 1
         rp[y + 1] = nr
     if nr == 0:
@@ -740,8 +781,10 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
                 yy = y + i - r
                 if yy < 0 or yy >= wh:
                     continue
-                a = (0 if 0 > x + span_lo[i] else x + span_lo[i])
-                b = (ww if ww < x + span_hi[i] + 1 else x + span_hi[i] + 1)
+                a = x + span_lo[i]
+                a = a if a > 0 else 0
+                b = x + span_hi[i] + 1
+                b = b if b < ww else ww
                 if a < b and pre[yy, b] > pre[yy, a]:
                     hit = True
                     break
@@ -985,7 +1028,7 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
                     free[p] = free[p - 1]
                     p -= 1
                 free[p] = j
-            nfree = (nun if nun < nfree else nfree)
+            nfree = nun if nun < nfree else nfree
             hb, hj = _heuristic_labels(blob_ids, claimed, free[:nfree], r_cx, r_cy, rect, ids)
             for q in range(hb.shape[0]):
                 j = free[hj[q]]
@@ -1101,10 +1144,10 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
                         n += 1
                         sx += xs[t] + x0
                         sy += ys[t] + y0
-                        bx0 = (xs[t] if xs[t] < bx0 else bx0)
-                        bx1 = (xs[t] + 1 if xs[t] + 1 > bx1 else bx1)
-                        by0 = (ys[t] if ys[t] < by0 else by0)
-                        by1 = (ys[t] + 1 if ys[t] + 1 > by1 else by1)
+                        bx0 = xs[t] if xs[t] < bx0 else bx0
+                        bx1 = xs[t] + 1 if xs[t] + 1 > bx1 else bx1
+                        by0 = ys[t] if ys[t] < by0 else by0
+                        by1 = ys[t] + 1 if ys[t] + 1 > by1 else by1
                 if n == 0:
                     continue
                 p_kind[np_] = 1
@@ -1351,10 +1394,10 @@ def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_
     if p_cuff[p, 0] >= 0:
         return
     r = span_lo.shape[0] // 2
-    wx0 = (0 if 0 > p_box[p, 0] - r else p_box[p, 0] - r)
-    wy0 = (0 if 0 > p_box[p, 1] - r else p_box[p, 1] - r)
-    wx1 = (roi_w if roi_w < p_box[p, 2] + r else p_box[p, 2] + r)
-    wy1 = (roi_h if roi_h < p_box[p, 3] + r else p_box[p, 3] + r)
+    wx0 = p_box[p, 0] - r if p_box[p, 0] > r else 0
+    wy0 = p_box[p, 1] - r if p_box[p, 1] > r else 0
+    wx1 = p_box[p, 2] + r if p_box[p, 2] + r < roi_w else roi_w
+    wy1 = p_box[p, 3] + r if p_box[p, 3] + r < roi_h else roi_h
     if p_kind[p] == 0:
         labels, label, lox, loy = comp, p_label[p], ox, oy
     else:  # a share: its pixels as a label image of the window
@@ -1391,7 +1434,7 @@ def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h,
                 t -= 1
             keep[t] = p
             n += 1
-    n = (4 if 4 < n else n)
+    n = n if n < 4 else 4
     uv = np.empty((n, 2))
     cnt = np.empty(n, np.int64)
     cuv = np.empty((n, 2))

@@ -31,6 +31,7 @@ images show beyond the six centroids).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -52,6 +53,13 @@ CUFFS: tuple[str, ...] = ("left_wrist", "right_wrist", "left_ankle", "right_ankl
 _CUFF_OF = (BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"], BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"])
 _CUFF_CLASS = (SHIRT, SHIRT, TROUSERS, TROUSERS)
 _LIMB_HEAD = np.array([*_SKIN_BLOBS, *_SOCK_BLOBS])
+
+
+def numba_warning() -> type[Warning]:
+    """numba's warning class (imported only by the numba path)."""
+    from numba.core.errors import NumbaWarning  # noqa: PLC0415
+
+    return NumbaWarning
 
 
 @dataclass(frozen=True)
@@ -279,6 +287,13 @@ class Track2D:
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         self._numba = config.kernel == "numba"
         if self._numba:
+            try:
+                from blobmocap.stages import _kernels  # noqa: F401, PLC0415
+            except ImportError as exc:  # a big-endian machine, a broken numba install
+                warnings.warn(f"Track2D: numba kernels unavailable ({exc}); using the numpy path", RuntimeWarning,
+                              stacklevel=2)
+                self._numba = False
+        if self._numba:
             self._setup_kernels()
         self._open = True
         return self
@@ -294,7 +309,7 @@ class Track2D:
         bg, lut = self.bg, self.lut
         self._k = _kernels
         table = _kernels.lut_table(lut.table, int(lut.bits))
-        # the arguments of body_window after (image, factor, window)
+        # the arguments of find_body after (image, factor, window)
         self._bg_args = (
             _kernels.model_bytes(bg._mean_u8, bg._pre_thr),
             bg._pixels, int(bg.sigma.shape[1]), bool(bg._pre_ok),
@@ -330,13 +345,20 @@ class Track2D:
             ids[i] = v
         self._ids = ids
         self._no_prior = np.zeros((0, 2))
-        # warm-up: the same argument types as in process (C-contiguous arrays, ints, bools)
+        # Warm-up: the same argument types as in process (C-contiguous arrays, ints, bools),
+        # so that the first frame is not slow. The first call in a process loads the kernels
+        # from numba's cache (about 0.3 s) or, the first time ever or where no cache folder
+        # is writable, compiles them (about 25 s, once per process). numba warns when it
+        # cannot write its cache; the kernels work all the same, so that warning is dropped.
         f = self._crop_factor or 1
         tiny = np.zeros((f, 3 * f), np.uint8)
-        cls, _, _ = _kernels.find_body(tiny, f, 0, 0, 1, 1, *self._bg_args)
         nb = len(BLOBS)
-        _kernels.track_view(cls, 0, 0, 1, 1, np.zeros(4, np.int64), self._no_prior, np.full((nb, 2), np.nan),
-                            np.zeros((nb, 2)), np.full(nb, np.nan), self._params, self._ids, self._span_lo, self._span_hi)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*[Cc]ache.*", category=numba_warning())
+            cls, _, _ = _kernels.find_body(tiny, f, 0, 0, 1, 1, *self._bg_args)
+            _kernels.track_view(cls, 0, 0, 1, 1, np.zeros(4, np.int64), self._no_prior, np.full((nb, 2), np.nan),
+                                np.zeros((nb, 2)), np.full(nb, np.nan), self._params, self._ids, self._span_lo,
+                                self._span_hi)
 
     def close(self) -> None:
         self._open = False
@@ -383,9 +405,10 @@ class Track2D:
         whole frame's, unless a region other than the body, larger than it or reaching out
         of the window and back towards it, lies outside the window.
 
-        Returns (pixels, (wx0, wy0), rect): the numpy path's pixels are (small, fg), the
-        window's image and foreground mask; the numba path's the window's classes
-        ((h, w) int8, -1 where not foreground)."""
+        Returns (pixels, origin, rect): the numpy path's pixels are (small, fg), the
+        window's image and foreground mask, origin the window's (wx0, wy0); the numba
+        path's the rectangle's classes ((h, w) int8, -1 where not foreground), origin the
+        rectangle's."""
         full = win is None
         wx0, wy0, wx1, wy1 = (0, 0, self.int_w, self.int_h) if full else win
         if self._numba:
@@ -400,7 +423,7 @@ class Track2D:
             cls, (x0, y0, x1, y1), _ = k.find_body(src, f or 1, wx0, wy0, wx1, wy1, *self._bg_args)
             if x1 == 0:
                 return None if not full else (cls, (0, 0), None)
-            pixels = cls
+            pixels = cls  # the rectangle's classes: its origin below is the rectangle's
         else:
             from blobmocap.background import bounding_rect, foreground_mask  # noqa: PLC0415
 
@@ -428,7 +451,7 @@ class Track2D:
                 or (wy1 < self.int_h and wy1 - y1 <= e)
             ):
                 return None
-        return pixels, (wx0, wy0), (x0, y0, x1, y1)
+        return pixels, (x0, y0) if self._numba else (wx0, wy0), (x0, y0, x1, y1)
 
     def process(self, frame: int, t_us: int, image: np.ndarray | None, prior_uv: np.ndarray | None = None) -> Tracked2D:
         """Track the blobs in one full-resolution BGR image (None = no frame).
@@ -443,6 +466,8 @@ class Track2D:
             return self._empty(frame, t_us, ("no_frame",))
         if image.shape[:2] != (self.full_h, self.full_w):
             raise ValueError(f"image: expected {(self.full_h, self.full_w)} px, got {image.shape[:2]}")
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"image: expected (H, W, 3) uint8 BGR, got {image.shape} {image.dtype}")
         if prior_uv is not None:
             prior_uv = np.asarray(prior_uv, dtype=np.float64)
             if prior_uv.shape != (nb, 2):
