@@ -10,6 +10,12 @@ background model from three empty frames. Tolerance: blob centroids within 1 px 
 tracker's internal resolution (320x240), i.e. 2 px of the full frame, against the
 centroid of the drawn shape; the torso, whose centroid the seed takes from every second
 pixel, within 1.5 px.
+
+The numba kernels (Track2DConfig(kernel="numba"), the default) are checked against the
+numpy path (kernel="numpy") for exact equality of every output, on a session rendered
+by ``blobmocap synth --images`` (0.5 s of the shipped walk, 2 cameras) and on the
+synthetic frames above (merges and k-means splits, lost frames, a non-integer scale,
+the pre-test off); their pieces against OpenCV (labels, opening, foreground).
 """
 
 from __future__ import annotations
@@ -442,3 +448,36 @@ def test_kernels_compile_without_a_writable_cache(tmp_path):
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "(2, 0.5, 0.0)"
     assert "Warning" not in res.stderr and "Error" not in res.stderr, res.stderr
+
+
+def test_associate_kernels_agree_with_numpy(rendered):
+    """stages/_kernels.ray_hypotheses and support_points (Associate's default) against
+    AssociateConfig(kernel="numpy"), frame by frame through the offline pipeline."""
+    from blobmocap.body.model import BodyDims
+    from blobmocap.runtime.offline import FramePipeline
+    from blobmocap.stages.associate import Associate, AssociateConfig
+
+    rig, lut, backgrounds, frames = rendered
+    pipe = FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(1.70), 1.70)
+    assert pipe.associate._k is not None
+    ref = Associate().open(list(rig), 1.70, AssociateConfig(kernel="numpy"))
+    fast = pipe.associate.process
+    seen = []
+
+    def both(views, torso, pred):
+        a, b = fast(views, torso, pred), ref.process(views, torso, pred)
+        for va, vb in zip(a.blobs, b.blobs):
+            assert (va is None) == (vb is None)
+            if va is not None:
+                np.testing.assert_array_equal(va.uv, vb.uv)
+                np.testing.assert_array_equal(va.count, vb.count)
+        np.testing.assert_array_equal(a.cuffs_uv, b.cuffs_uv)
+        np.testing.assert_array_equal(a.facing, b.facing)
+        assert a.flags == b.flags
+        seen.append(int(np.isfinite(a.blobs[0].uv).all(axis=1).sum()) if a.blobs[0] is not None else 0)
+        return a
+
+    pipe.associate.process = both
+    for f, imgs in enumerate(zip(*frames)):
+        pipe.process(f, f * 33_333, list(imgs))
+    assert len(seen) == len(frames[0]) and max(seen) >= 4  # hands and feet were associated

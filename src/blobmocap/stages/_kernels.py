@@ -1239,6 +1239,58 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
     return uv_full, count, rel, fl, cuffs_uv, cuffs_count, hands, feet
 
 
+@_jit
+def track_frame(image, factor, int_w, int_h, last, margin, edge,
+                model, pixels, model_w, use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap,
+                prior, prev, vel, usual, params, ids, span_lo, span_hi):
+    """Track2D.process of one frame on the numba path: find_body in the window around the
+    last rectangle, or the whole frame (Track2D._find_body's rules), then track_view.
+
+    image, factor and the arguments from model to use_remap: find_body's; int_w, int_h:
+    the internal size; last : (4,) int64 the last rectangle (x1 <= 0: none); margin : the
+    window's margin (< 0: always the whole frame); edge : Track2D._edge. The arguments
+    from prior on: track_view's.
+
+    Returns (found, windowed, rect (4,) int64 internal px, track_view's result); found
+    False: no person (the rest is placeholders).
+    """
+    found = False
+    windowed = False
+    cls = np.zeros((0, 0), np.int8)
+    ax0, ay0, ax1, ay1 = np.int64(0), np.int64(0), np.int64(0), np.int64(0)
+    if last[2] > 0 and margin >= 0:
+        wx0 = last[0] - margin if last[0] > margin else np.int64(0)
+        wy0 = last[1] - margin if last[1] > margin else np.int64(0)
+        wx1 = last[2] + margin if last[2] + margin < int_w else int_w
+        wy1 = last[3] + margin if last[3] + margin < int_h else int_h
+        if not (wx0 == 0 and wy0 == 0 and wx1 == int_w and wy1 == int_h):
+            cls, r, _ = find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre, shadow,
+                                  lo, hi, tol2, open_px, gap, table, bits, remap, use_remap)
+            if r[2] != 0:
+                ax0, ay0, ax1, ay1 = r[0] + wx0, r[1] + wy0, r[2] + wx0, r[3] + wy0
+                # the window stands for the whole frame unless the rectangle comes within
+                # ``edge`` of an inner edge of it
+                found = not ((wx0 > 0 and ax0 - wx0 <= edge) or (wy0 > 0 and ay0 - wy0 <= edge)
+                             or (wx1 < int_w and wx1 - ax1 <= edge) or (wy1 < int_h and wy1 - ay1 <= edge))
+                windowed = found
+    if not found:
+        cls, r, _ = find_body(image, factor, np.int64(0), np.int64(0), int_w, int_h, model, pixels, model_w,
+                              use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap)
+        found = r[2] != 0
+        ax0, ay0, ax1, ay1 = r[0], r[1], r[2], r[3]
+    rect = np.empty(4, np.int64)
+    rect[0], rect[1], rect[2], rect[3] = ax0, ay0, ax1, ay1
+    if not found:
+        nb = prev.shape[0]
+        e2 = np.empty((0, 2))
+        e1 = np.empty(0, np.int64)
+        empty = (e2, e1, e2, e1, e1)
+        return False, False, rect, (e2, e1, np.empty(0), np.empty((0, 4), np.int64), e2, e1, empty, empty)
+    out = track_view(cls, np.int64(0), np.int64(0), ax1 - ax0, ay1 - ay0, rect, prior, prev, vel, usual, params,
+                     ids, span_lo, span_hi)
+    return True, windowed, rect, out
+
+
 @_helper
 def _add_region_part(p, ci, i, blob, st, ox, oy, area, cx, cy,
                      p_kind, p_class, p_label, p_blob, p_count, p_uv, p_box):
@@ -1456,3 +1508,200 @@ def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h,
             cuv[q, 1] = np.nan
         ccnt[q] = np.int64(p_cuff[p, 0])
     return uv, cnt, cuv, ccnt, lab
+
+
+# -- Associate (stages/associate.py): hypotheses and their support ------------------------
+#
+# The same float64 operations in the same order as Associate's numpy path
+# (AssociateConfig(kernel="numpy")): sums of three products left to right, as numpy's
+# reductions over a length-3 axis; first-of-equals argmin. One difference that cannot
+# matter in practice: the numpy path's distance between two refined points
+# (np.linalg.norm, BLAS ddot) may differ in the last bit from the sum here; it is
+# compared with min_sep_m only.
+
+
+@_jit
+def ray_hypotheses(view, o, d, pair_m, pred, torso, reach):
+    """Associate._hypotheses: the midpoints of every pair of rays from two views that
+    pass within ``pair_m`` (closest points in front of both cameras), in pair order, then
+    the finite rows of ``pred`` ((P, 3), P may be 0), minus the points under the floor
+    (z < -0.1 m) and, when ``torso`` (3,) is finite, farther than ``reach`` from it.
+
+    view : (N,) int64; o, d : (N, 3) float64 ray origins and unit directions (NaN rows:
+    no ray). Returns (H, 3) float64 m.
+    """
+    n = view.shape[0]
+    X = np.empty((n * (n - 1) // 2 + pred.shape[0], 3))
+    m = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            if view[i] == view[j]:
+                continue
+            w0 = o[i, 0] - o[j, 0]
+            w1 = o[i, 1] - o[j, 1]
+            w2 = o[i, 2] - o[j, 2]
+            b = d[i, 0] * d[j, 0] + d[i, 1] * d[j, 1] + d[i, 2] * d[j, 2]
+            den = 1 - b * b
+            dwi = d[i, 0] * w0 + d[i, 1] * w1 + d[i, 2] * w2
+            dwj = d[j, 0] * w0 + d[j, 1] * w1 + d[j, 2] * w2
+            t1 = (b * dwj - dwi) / den
+            t2 = (dwj - b * dwi) / den
+            p10 = o[i, 0] + t1 * d[i, 0]
+            p11 = o[i, 1] + t1 * d[i, 1]
+            p12 = o[i, 2] + t1 * d[i, 2]
+            p20 = o[j, 0] + t2 * d[j, 0]
+            p21 = o[j, 1] + t2 * d[j, 1]
+            p22 = o[j, 2] + t2 * d[j, 2]
+            gap = math.sqrt((p10 - p20) ** 2 + (p11 - p21) ** 2 + (p12 - p22) ** 2)
+            # parallel rays, rays meeting behind a camera and NaN rays (every comparison
+            # False) give no hypothesis
+            if den >= 1e-9 and t1 > 0 and t2 > 0 and gap < pair_m:
+                X[m, 0] = (p10 + p20) / 2
+                X[m, 1] = (p11 + p21) / 2
+                X[m, 2] = (p12 + p22) / 2
+                m += 1
+    for i in range(pred.shape[0]):
+        if math.isfinite(pred[i, 0]) and math.isfinite(pred[i, 1]) and math.isfinite(pred[i, 2]):
+            X[m, 0], X[m, 1], X[m, 2] = pred[i, 0], pred[i, 1], pred[i, 2]
+            m += 1
+    use_torso = math.isfinite(torso[0]) and math.isfinite(torso[1]) and math.isfinite(torso[2])
+    k = 0
+    for i in range(m):
+        if X[i, 2] < -0.1:
+            continue
+        if use_torso and math.sqrt((X[i, 0] - torso[0]) ** 2 + (X[i, 1] - torso[1]) ** 2
+                                   + (X[i, 2] - torso[2]) ** 2) > reach:
+            continue
+        X[k, 0], X[k, 1], X[k, 2] = X[i, 0], X[i, 1], X[i, 2]
+        k += 1
+    out = np.empty((k, 3))
+    for i in range(k):
+        out[i, 0], out[i, 1], out[i, 2] = X[i, 0], X[i, 1], X[i, 2]
+    return out
+
+
+@_jit
+def support_points(P, cand_uv, ncand, X, support_px, min_sep, o, d, rows):
+    """Associate._find after the projections: up to two points with their supporting
+    candidates.
+
+    P : (V, H, 2) px projections of the H hypotheses X (H, 3) into the V views that have
+    candidates (NaN: behind the camera); cand_uv : (V, K, 2) px those views' candidates
+    (ncand (V,) of them each); o, d : the rays, rows (V, K) int64 each candidate's row in
+    them. Returns (points (2, 3) m, support (2, V) int64 candidate index or -1, count).
+    """
+    V, H = P.shape[0], P.shape[1]
+    K = cand_uv.shape[1]
+    D = np.empty((V, H, K))
+    for i in range(V):
+        for h in range(H):
+            for k in range(K):
+                D[i, h, k] = np.inf
+                if k < ncand[i]:
+                    dx = P[i, h, 0] - cand_uv[i, k, 0]
+                    dy = P[i, h, 1] - cand_uv[i, k, 1]
+                    dd = math.sqrt(dx * dx + dy * dy)
+                    if not math.isnan(dd):
+                        D[i, h, k] = dd
+    points = np.full((2, 3), np.nan)
+    support = np.full((2, V), -1, np.int64)
+    kbest = np.empty((V, H), np.int64)
+    dk = np.empty((V, H))
+    nfound = 0
+    for it in range(2):
+        for i in range(V):
+            for h in range(H):
+                best = 0
+                for k in range(1, K):
+                    if D[i, h, k] < D[i, h, best]:
+                        best = k
+                kbest[i, h] = best
+                dk[i, h] = D[i, h, best]
+        top = -1
+        h_best = -1
+        r_best = np.inf
+        for h in range(H):
+            ns = 0
+            resid = 0.0
+            for i in range(V):
+                if dk[i, h] < support_px:
+                    ns += 1
+                    resid = dk[i, h] if i == 0 else resid + dk[i, h]
+                elif i == 0:
+                    resid = 0.0
+                else:
+                    resid = resid + 0.0
+            if ns < 2:
+                continue
+            if nfound and math.sqrt((X[h, 0] - points[0, 0]) ** 2 + (X[h, 1] - points[0, 1]) ** 2
+                                    + (X[h, 2] - points[0, 2]) ** 2) < min_sep:
+                continue
+            # most supporting views, then the least summed distance, then the first
+            if ns > top or (ns == top and resid < r_best):
+                top, h_best, r_best = ns, h, resid
+        if h_best < 0:
+            break
+        n = 0
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                n += 1
+        sel = np.empty(n, np.int64)
+        n = 0
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                sel[n] = rows[i, kbest[i, h_best]]
+                n += 1
+        Xr = _lsq_point(o, d, sel)
+        if nfound and math.sqrt((Xr[0] - points[0, 0]) ** 2 + (Xr[1] - points[0, 1]) ** 2
+                                + (Xr[2] - points[0, 2]) ** 2) < min_sep:
+            break
+        points[nfound, 0], points[nfound, 1], points[nfound, 2] = Xr[0], Xr[1], Xr[2]
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                k = kbest[i, h_best]
+                support[nfound, i] = k
+                for h in range(H):
+                    D[i, h, k] = np.inf  # used by this point
+        nfound += 1
+    return points, support, nfound
+
+
+@_helper
+def _lsq_point(O, Dr, sel):
+    """associate._lsq_point of the rays ``sel`` of (O, Dr): the same normal equations,
+    solved by Cramer's rule, in the same order. NaN when they do not fix a point."""
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    n = 0
+    for t in range(sel.shape[0]):
+        r = sel[t]
+        ox, oy, oz = O[r, 0], O[r, 1], O[r, 2]
+        dx, dy, dz = Dr[r, 0], Dr[r, 1], Dr[r, 2]
+        s = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ux, uy, uz = dx / s, dy / s, dz / s
+        uo = ux * ox + uy * oy + uz * oz
+        a00 += 1.0 - ux * ux
+        a11 += 1.0 - uy * uy
+        a22 += 1.0 - uz * uz
+        a01 -= ux * uy
+        a02 -= ux * uz
+        a12 -= uy * uz
+        b0 += ox - ux * uo
+        b1 += oy - uy * uo
+        b2 += oz - uz * uo
+        n += 1
+    out = np.empty(3)
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    fn = np.float64(n)
+    if not det > 1e-12 * (fn * fn * fn):  # geometry.rays._PARALLEL_SIN2 · n³ (exact: n <= C)
+        out[0] = out[1] = out[2] = np.nan
+        return out
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    out[0] = (c00 * b0 + c01 * b1 + c02 * b2) / det
+    out[1] = (c01 * b0 + c11 * b1 + c12 * b2) / det
+    out[2] = (c02 * b0 + c12 * b1 + c22 * b2) / det
+    return out

@@ -48,6 +48,8 @@ _PAIRS = {"hands": (LH, RH, 1.05, (0, 1)), "feet": (LF, RF, 1.25, (2, 3))}
 #: Camera.undistort's criterion (repeated: the loop calls cv2 directly, see Associate).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 _ZERO3 = np.zeros(3)
+_NAN3 = np.full(3, np.nan)
+_NO_PRED = np.zeros((0, 3))
 _LIMBS = [LH, RH, LF, RF]
 
 
@@ -62,6 +64,9 @@ class AssociateConfig:
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
+    #: "numba": the hypotheses and their support in compiled kernels (stages/_kernels.py);
+    #: "numpy": the same decisions with numpy (the reference).
+    kernel: str = "numba"
     n_min: int = 6
 
 
@@ -93,14 +98,34 @@ class _Rays:
 
 
 class Associate:
-    """Speed: the per-frame work is vectorised over candidates and hypotheses: each view's
-    centroids and cuff points are undistorted in one call, every pair of rays is tested at
-    once, and every hypothesis is projected into a view in one call; the camera constants
-    are stacked at ``open`` (no per-call validation of ``Camera`` methods in the loop)."""
+    """Speed: each view's centroids and cuff points are undistorted in one call, every
+    hypothesis is projected into a view in one call; the camera constants are stacked at
+    ``open`` (no per-call validation of ``Camera`` methods in the loop). The pairs of rays
+    and the support loop run in numba kernels (stages/_kernels.ray_hypotheses,
+    support_points; AssociateConfig(kernel="numpy") is the numpy reference, with the
+    same results): 1.4 ms a frame-set of 4 views instead of 2.2 ms. The projections
+    stay numpy + cv2.projectPoints, one call per view and kind: batching them would
+    change the last bits (BLAS matmul results depend on the number of rows)."""
 
     def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig()) -> "Associate":
+        if config.kernel not in ("numba", "numpy"):
+            raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         self.cams = list(cameras)
         self.cfg = config
+        self._k = None
+        if config.kernel == "numba":
+            try:
+                from blobmocap.stages import _kernels  # noqa: PLC0415
+
+                self._k = _kernels
+            except ImportError:  # as Track2D: the numpy path
+                self._k = None
+        if self._k is not None:
+            # load (or compile, the first time: ~4 s) the kernels now, not on the first frame
+            z3, one = np.zeros((2, 3)), np.ones((2, 3))
+            self._k.ray_hypotheses(np.zeros(2, np.int64), z3, one, 0.06, _NO_PRED, _NAN3, 1.0)
+            self._k.support_points(np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.ones(2, np.int64), np.zeros((1, 3)),
+                                   10.0, 0.08, z3, one, np.zeros((2, 1), np.int64))
         self.scale = height_m / 1.70
         self._disagree = 0
         self._facing = np.full(3, np.nan)
@@ -233,6 +258,10 @@ class Associate:
         that pass within ``pair_m`` (closest points in front of both cameras), in pair
         order, then the finite predictions; minus those out of reach or under the floor."""
         n = len(r.view)
+        if self._k is not None:
+            return self._k.ray_hypotheses(r.view, r.o, r.d, float(self.cfg.pair_m), _NO_PRED if pred is None else pred,
+                                          _NAN3 if torso is None else np.ascontiguousarray(torso, dtype=np.float64),
+                                          float(reach))
         hyps = [np.zeros((0, 3))]
         if n >= 2:
             i, j = np.triu_indices(n, 1)
@@ -278,6 +307,21 @@ class Associate:
         # (V, H, K) distance of each hypothesis' projection to each candidate of each view
         # (inf: padding, or behind the camera)
         K = max(len(cands[v].uv) for v in views)
+        if self._k is not None:
+            V = len(views)
+            P = np.empty((V, H, 2))
+            cuv = np.full((V, K, 2), np.nan)
+            ncand = np.empty(V, np.int64)
+            rows = np.zeros((V, K), np.int64)
+            for i, v in enumerate(views):
+                uv = cands[v].uv
+                P[i] = self._project(v, X)
+                cuv[i, : len(uv)] = uv
+                ncand[i] = len(uv)
+                rows[i, : len(uv)] = [r.row[v, k] for k in range(len(uv))]
+            pts, sup, nf = self._k.support_points(P, cuv, ncand, X, float(self.cfg.support_px), float(self.cfg.min_sep_m),
+                                                  r.o, r.d, rows)
+            return [(pts[j].copy(), {v: int(sup[j, i]) for i, v in enumerate(views) if sup[j, i] >= 0}) for j in range(nf)]
         D = np.full((len(views), H, K), np.inf)
         for i, v in enumerate(views):
             uv = cands[v].uv

@@ -230,6 +230,14 @@ class Track2D:
     edge of the window than the grouping gap of ``background.bounding_rect`` plus the
     opening (``_find_body``). Colour identification and the grouping of §3 steps 2-4 work
     in the rectangle, and each region only inside its bounding box.
+
+    Two implementations of the same decisions (Track2DConfig.kernel): "numba", the
+    default, runs a frame in one compiled call (stages/_kernels.track_frame: about 0.3 ms
+    a 640x480 view on one core, the frame read from memory); "numpy" is the reference
+    (numpy, OpenCV and Python bookkeeping: about 1.3 ms). Their outputs are equal, bit
+    for bit (tests/stages/test_track2d.py). The kernels are compiled once and cached;
+    ``open`` loads them (about 0.5 s for the first tracker of a process, see
+    stages/_kernels.py for the first compilation).
     """
 
     def __init__(self) -> None:
@@ -345,6 +353,8 @@ class Track2D:
             ids[i] = v
         self._ids = ids
         self._no_prior = np.zeros((0, 2))
+        self._no_rect = np.zeros(4, np.int64)
+        self._margin_k = -1 if self._margin is None else int(self._margin)
         # Warm-up: the same argument types as in process (C-contiguous arrays, ints, bools),
         # so that the first frame is not slow. The first call in a process loads the kernels
         # from numba's cache (about 0.3 s) or, the first time ever or where no cache folder
@@ -355,10 +365,9 @@ class Track2D:
         nb = len(BLOBS)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*[Cc]ache.*", category=numba_warning())
-            cls, _, _ = _kernels.find_body(tiny, f, 0, 0, 1, 1, *self._bg_args)
-            _kernels.track_view(cls, 0, 0, 1, 1, np.zeros(4, np.int64), self._no_prior, np.full((nb, 2), np.nan),
-                                np.zeros((nb, 2)), np.full(nb, np.nan), self._params, self._ids, self._span_lo,
-                                self._span_hi)
+            _kernels.track_frame(tiny, f, 1, 1, self._no_rect, self._margin_k, self._edge, *self._bg_args,
+                                 self._no_prior, np.full((nb, 2), np.nan), np.zeros((nb, 2)), np.full(nb, np.nan),
+                                 self._params, self._ids, self._span_lo, self._span_hi)
 
     def close(self) -> None:
         self._open = False
@@ -405,43 +414,26 @@ class Track2D:
         whole frame's, unless a region other than the body, larger than it or reaching out
         of the window and back towards it, lies outside the window.
 
-        Returns (pixels, origin, rect): the numpy path's pixels are (small, fg), the
-        window's image and foreground mask, origin the window's (wx0, wy0); the numba
-        path's the rectangle's classes ((h, w) int8, -1 where not foreground), origin the
-        rectangle's."""
+        Returns (pixels, origin, rect): pixels (small, fg), the window's image and
+        foreground mask, origin the window's (wx0, wy0). (The numpy path; the numba path
+        does the same in stages/_kernels.track_frame.)"""
+        from blobmocap.background import bounding_rect, foreground_mask  # noqa: PLC0415
+
         full = win is None
         wx0, wy0, wx1, wy1 = (0, 0, self.int_w, self.int_h) if full else win
-        if self._numba:
-            f = self._crop_factor
-            src = image
-            if not f:
-                src = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
-            if not src.flags.c_contiguous:
-                src = np.ascontiguousarray(src)
-            k = self._k
-            src = src.reshape(src.shape[0], -1)  # a row's pixels side by side (a view)
-            cls, (x0, y0, x1, y1), _ = k.find_body(src, f or 1, wx0, wy0, wx1, wy1, *self._bg_args)
-            if x1 == 0:
-                return None if not full else (cls, (0, 0), None)
-            pixels = cls  # the rectangle's classes: its origin below is the rectangle's
+        f = self._crop_factor
+        if f:
+            src = image if full else image[wy0 * f : wy1 * f, wx0 * f : wx1 * f]
+            small = cv2.resize(src, (wx1 - wx0, wy1 - wy0), interpolation=cv2.INTER_AREA)
         else:
-            from blobmocap.background import bounding_rect, foreground_mask  # noqa: PLC0415
-
-            f = self._crop_factor
-            if f:
-                src = image if full else image[wy0 * f : wy1 * f, wx0 * f : wx1 * f]
-                small = cv2.resize(src, (wx1 - wx0, wy1 - wy0), interpolation=cv2.INTER_AREA)
-            else:
-                small = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
-                if not full:
-                    small = small[wy0:wy1, wx0:wx1]
-            fg = foreground_mask(self.bg, small, window=None if full else win)
-            rect = bounding_rect(fg, gap_px=self._gap)
-            if rect is None:
-                return None if not full else ((small, fg), (0, 0), None)
-            x0, y0, x1, y1 = rect
-            pixels = (small, fg)
-        x0, y0, x1, y1 = x0 + wx0, y0 + wy0, x1 + wx0, y1 + wy0
+            small = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
+            if not full:
+                small = small[wy0:wy1, wx0:wx1]
+        fg = foreground_mask(self.bg, small, window=None if full else win)
+        rect = bounding_rect(fg, gap_px=self._gap)
+        if rect is None:
+            return None if not full else ((small, fg), (0, 0), None)
+        x0, y0, x1, y1 = rect[0] + wx0, rect[1] + wy0, rect[2] + wx0, rect[3] + wy0
         if not full:
             e = self._edge
             if (
@@ -451,7 +443,7 @@ class Track2D:
                 or (wy1 < self.int_h and wy1 - y1 <= e)
             ):
                 return None
-        return pixels, (x0, y0) if self._numba else (wx0, wy0), (x0, y0, x1, y1)
+        return (small, fg), (wx0, wy0), (x0, y0, x1, y1)
 
     def process(self, frame: int, t_us: int, image: np.ndarray | None, prior_uv: np.ndarray | None = None) -> Tracked2D:
         """Track the blobs in one full-resolution BGR image (None = no frame).
@@ -469,19 +461,17 @@ class Track2D:
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"image: expected (H, W, 3) uint8 BGR, got {image.shape} {image.dtype}")
         if prior_uv is not None:
-            prior_uv = np.asarray(prior_uv, dtype=np.float64)
+            prior_uv = np.ascontiguousarray(prior_uv, dtype=np.float64)
             if prior_uv.shape != (nb, 2):
                 raise ValueError(f"prior_uv: expected ({nb}, 2), got {prior_uv.shape}")
+        if self._numba:
+            return self._process_numba(frame, t_us, image, prior_uv)
         pixels, (ox, oy), rect = self._find_body(image)
         if rect is None:
             self.reset()
             return self._empty(frame, t_us, ("no_person",))
         self._rect = rect
         x0, y0, x1, y1 = rect  # bounding_rect's x1, y1 are exclusive
-        s = 1 / self.scale
-        rect_full = (int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s))
-        if self._numba:
-            return self._track_numba(frame, t_us, pixels, (x0 - ox, y0 - oy, x1 - ox, y1 - oy), rect, rect_full, prior_uv)
         small, fg = pixels
         cls = self.lut.identify(small[y0 - oy : y1 - oy, x0 - ox : x1 - ox])
         if not self._identity:
@@ -534,25 +524,44 @@ class Track2D:
         rel = reliability(count, self.cfg.n_min)
         uv_full = self._to_full(uv)
         blobs = Blobs2D(frame, t_us, self.name, uv_full, count, rel, tuple(flags))
+        rect_full = self._rect_full(rect)
         hands = self._candidates(regions[SKIN], px, SHIRT, (x0, y0), exclude=BLOB_INDEX["head"])
         feet = self._candidates(regions[SOCKS], px, TROUSERS, (x0, y0))
         return Tracked2D(blobs, self._to_full(cuffs_uv), cuffs_count, rect_full, hands, feet)
 
-    def _track_numba(self, frame, t_us, cls, roi, rect, rect_full, prior_uv) -> Tracked2D:
-        """§3 steps 2-4 with stages/_kernels.track_view (the same decisions as the rest of
-        ``process``, which is the numpy path's)."""
+    def _rect_full(self, rect) -> tuple[int, int, int, int]:
+        """The rectangle (internal px) in full-resolution px."""
+        s = 1 / self.scale
+        x0, y0, x1, y1 = rect
+        return int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s)
+
+    def _process_numba(self, frame, t_us, image, prior_uv) -> Tracked2D:
+        """``process`` with stages/_kernels.track_frame: the same decisions as the numpy
+        path (_find_body, and the rest of ``process``), in one compiled call."""
         k = self._k
-        prior = self._no_prior if prior_uv is None else prior_uv
-        uv, count, rel, fl, cuv, ccnt, hands, feet = k.track_view(
-            cls, roi[0], roi[1], roi[2], roi[3], np.array(rect, np.int64), prior, self.prev, self.vel,
+        src = image
+        if not self._crop_factor:  # not an integer down-scale: resize the whole frame
+            src = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
+        if not src.flags.c_contiguous:
+            src = np.ascontiguousarray(src)
+        last = self._no_rect if self._rect is None else np.array(self._rect, np.int64)
+        found, windowed, rect, out = k.track_frame(
+            src.reshape(src.shape[0], -1), self._crop_factor or 1, self.int_w, self.int_h, last, self._margin_k,
+            self._edge, *self._bg_args, self._no_prior if prior_uv is None else prior_uv, self.prev, self.vel,
             self.usual_area, self._params, self._ids, self._span_lo, self._span_hi,
         )
+        if not found:
+            self.reset()
+            return self._empty(frame, t_us, ("no_person",))
+        self.windowed += windowed
+        self._rect = rect = tuple(rect.tolist())
+        uv, count, rel, fl, cuv, ccnt, hands, feet = out
         flags = tuple(
             ("merged:" + "+".join(BLOBS[b] for b in row[1:] if b >= 0)) if row[0] == k.FLAG_MERGED else f"jump:{BLOBS[row[1]]}"
             for row in fl.tolist()
-        )
+        ) if len(fl) else ()
         blobs = Blobs2D(frame, t_us, self.name, uv, count, rel, flags)
-        return Tracked2D(blobs, cuv, ccnt, rect_full, Candidates(*hands), Candidates(*feet))
+        return Tracked2D(blobs, cuv, ccnt, self._rect_full(rect), Candidates(*hands), Candidates(*feet))
 
     def _update_state(self, uv: np.ndarray, count: np.ndarray) -> None:
         """Tracking state after a frame: velocity (half the last step plus half the old
