@@ -131,7 +131,7 @@ class FramePipeline:
 
     def open(self, rig, lut, backgrounds, dims, height_m: float, internal_width: int = 320) -> "FramePipeline":
         from blobmocap.stages.associate import Associate  # noqa: PLC0415
-        from blobmocap.stages.fuse3d import Fuse3D  # noqa: PLC0415
+        from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
         from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
         from blobmocap.stages.track2d import Track2D, Track2DConfig  # noqa: PLC0415
 
@@ -140,7 +140,11 @@ class FramePipeline:
         self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
         self.associate = Associate().open(list(rig), height_m=height_m)
         self.fuse_labels = Fuse3D().open(list(rig))  # the torso, as each view labels it
-        self.fuse_blobs = Fuse3D().open(list(rig))  # the six blobs and the four cuff points
+        # the six blobs and the four cuff points, each the least-squares point of its rays
+        # (the seed's eq. 4 puts the point on the most reliable ray, i.e. the view with
+        # the most pixels; for a cuff that is often the view whose ring also caught the
+        # other leg's trousers: bench/accuracy.py pooled MPJPE 6.12 cm with eq. 4, 5.58 lsq)
+        self.fuse_blobs = Fuse3D().open(list(rig), Fuse3DConfig(method="lsq"))
         # the torso blob is the visible shirt's centroid: let the stage find where it sits
         # blobs and cuffs measured in images: the shirt centroid, cuffs up the limbs, the
         # subject's proportions measured from the session (see PoseConfig.for_images)
