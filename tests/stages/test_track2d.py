@@ -20,6 +20,8 @@ the pre-test off); their pieces against OpenCV (labels, opening, foreground).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import cv2
 import numpy as np
 import pytest
@@ -27,7 +29,7 @@ import pytest
 from blobmocap.background import bounding_rect, foreground_mask, learn_background
 from blobmocap.colour import build_lut, learn_colour_model
 from blobmocap.conventions import BLOB_INDEX, BLOBS
-from blobmocap.stages.track2d import Track2D, Track2DConfig
+from blobmocap.stages.track2d import SHIRT, SKIN, Track2D, Track2DConfig
 from blobmocap.types import ImageSize
 
 H, W = 480, 640
@@ -94,6 +96,10 @@ def render(body: dict | None, seed: int) -> tuple[np.ndarray, dict[str, np.ndarr
             masks[name] = label == i
             colour = {"head": "skin", "left_hand": "skin", "right_hand": "skin", "left_foot": "socks", "right_foot": "socks"}.get(name, name)
             paint[masks[name]] = bgr(colour)
+        # the shirt without its sleeves: the trunk the tracker's opening keeps
+        trunk = np.zeros((H, W), np.uint8)
+        cv2.rectangle(trunk, (cx - 40, 140), (cx + 40, 295), 1, -1)
+        masks["trunk"] = masks["shirt"] & (trunk > 0)
         shade = np.linspace(0.75, 1.0, W, dtype=np.float32)[None, :, None]
         body_px = label > 0
         img[body_px] = (paint.astype(np.float32) * shade)[body_px]
@@ -143,7 +149,7 @@ def check_blobs(blobs, masks, tol=1.0, torso_tol=1.5):
         assert np.linalg.norm(got - want) <= tol, f"{name}: {got} vs {want}"
         assert blobs.count[b] >= 6 and blobs.reliability[b] > 0
     torso = to_internal(blobs.uv[BLOB_INDEX["torso"]])
-    assert np.linalg.norm(torso - to_internal(centroid(masks["shirt"]))) <= torso_tol
+    assert np.linalg.norm(torso - to_internal(centroid(masks["trunk"]))) <= torso_tol
 
 
 def test_finds_head_hands_feet_and_torso(lut, background):
@@ -170,6 +176,25 @@ def test_finds_head_hands_feet_and_torso(lut, background):
         out = tr.process(f, f * 33_333, img)
         check_blobs(out.blobs, masks)
     assert tr.windowed == 3
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_torso_opening_drops_the_sleeves(lut, background, kernel):
+    """The default torso centroid is the trunk's (the opening removes the sleeves);
+    trunk_open_px=0 gives the seed's centroid of every shirt pixel."""
+    body = default_body()
+    body.update(left_hand=(420, 70), right_hand=(220, 70))  # arms raised
+    img, masks = render(body, seed=23)
+    trunk = to_internal(centroid(masks["trunk"]))
+    shirt = to_internal(centroid(masks["shirt"]))
+    assert np.linalg.norm(trunk - shirt) > 4.0  # the raised sleeves pull the plain centroid up
+    opened = tracker(lut, background, kernel=kernel).process(0, 0, img).blobs
+    plain = tracker(lut, background, kernel=kernel, trunk_open_px=0).process(0, 0, img).blobs
+    t = BLOB_INDEX["torso"]
+    assert np.linalg.norm(to_internal(opened.uv[t]) - trunk) <= 1.5
+    assert np.linalg.norm(to_internal(plain.uv[t]) - shirt) <= 1.5
+    with pytest.raises(ValueError, match="trunk_open_px"):
+        tracker(lut, background, trunk_open_px=4)
 
 
 def test_no_frame_and_no_person(lut, background):
@@ -402,6 +427,34 @@ def test_kernel_opening_matches_opencv(n):
         runs = _kernels._open_runs(np.array(starts, np.int64), np.array(ends, np.int64), np.array(rows, np.int64), w, n)
         want = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, np.ones((n, n), np.uint8)) > 0
         np.testing.assert_array_equal(_kernels.runs_to_mask(runs, h, w), want)
+
+
+@pytest.mark.parametrize("k", [3, 7])
+def test_kernel_torso_opening_matches_opencv(k):
+    """The torso centroid with the trunk opening (low_res_mean_open) against Track2D's
+    numpy reference: every 2nd pixel, cv2.morphologyEx(MORPH_OPEN, ellipse k x k), the
+    unopened mask when the opening leaves nothing, the centroid of what is left."""
+    from blobmocap.stages import _kernels
+    from blobmocap.stages.track2d import _torso_numpy
+
+    el = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    r = len(el) // 2
+    lo = np.array([np.flatnonzero(row)[0] - r for row in el], np.int64)
+    hi = np.array([np.flatnonzero(row)[-1] - r for row in el], np.int64)
+    grid = np.dstack(np.mgrid[0:64, 0:64][::-1]).astype(np.float32)
+    tr = SimpleNamespace(_trunk_kernel=el, _grid=grid)
+    rng = np.random.default_rng(k)
+    for _ in range(300):
+        h, w = (int(v) for v in rng.integers(1, 60, 2))
+        cls = np.full((h + 3, w + 4), -1, np.int8)
+        for _ in range(int(rng.integers(0, 5))):  # rectangles: trunks and sleeves
+            cy, cx, ry, rx = (int(v) for v in rng.integers([0, 0, 1, 1], [h + 3, w + 4, 20, 20]))
+            cls[max(cy - ry, 0) : cy + ry, max(cx - rx, 0) : cx + rx] = SHIRT
+        cls[rng.random(cls.shape) < 0.1] = SKIN
+        want = _torso_numpy(cls[1 : 1 + h, 2 : 2 + w], tr)
+        got = _kernels.low_res_mean_open(cls, 2, 1, 2 + w, 1 + h, np.int8(SHIRT), lo, hi)
+        assert got[0] == want[0]
+        np.testing.assert_allclose(got[1:], want[1:], atol=1e-9)
 
 
 def test_kernel_foreground_matches_foreground_mask(rendered):

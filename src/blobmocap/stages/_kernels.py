@@ -743,6 +743,86 @@ def low_res_mean(cls, rx0, ry0, rx1, ry1, klass):
     return n, np.float64(sx) * inv, np.float64(sy) * inv
 
 
+@_jit
+def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
+    """``low_res_mean`` after a binary opening of the subsampled mask, as
+    cv2.morphologyEx(MORPH_OPEN) with the element whose row i (offset i - r, r = len // 2)
+    spans the column offsets ``open_lo[i]..open_hi[i]`` and OpenCV's default border (the
+    outside erodes nothing and dilates nothing). When the opening leaves no pixel, the
+    unopened mask is used (Track2D's rule). An empty element (len 0): no opening.
+
+    Each element row is a run of columns, so a row's test is one prefix-sum lookup:
+    about 2 x 7 lookups a pixel for the 7 px ellipse instead of 2 x 37 pixel reads."""
+    ne = open_lo.shape[0]
+    if ne == 0:
+        return low_res_mean(cls, rx0, ry0, rx1, ry1, klass)
+    hl = (ry1 - ry0 + 1) // 2
+    wl = (rx1 - rx0 + 1) // 2
+    r = ne // 2
+    pre = np.zeros((hl, wl + 1), np.int32)  # pre[y, x]: mask pixels in row y left of column x
+    n_all = 0
+    for y in range(hl):
+        row = cls[ry0 + 2 * y]
+        acc = 0
+        for x in range(wl):
+            if row[rx0 + 2 * x] == klass:
+                acc += 1
+            pre[y, x + 1] = acc
+        n_all += acc
+    if n_all == 0:
+        return 0, 0.0, 0.0
+    # erosion: every in-image pixel under the element is set
+    ero = np.zeros((hl, wl + 1), np.int32)  # as prefix sums too, for the dilation
+    for y in range(hl):
+        acc = 0
+        for x in range(wl):
+            keep = pre[y, x + 1] - pre[y, x] == 1
+            i = 0
+            while keep and i < ne:
+                yy = y + i - r
+                if 0 <= yy < hl and open_lo[i] <= open_hi[i]:
+                    a = x + open_lo[i]
+                    b = x + open_hi[i]
+                    if a < 0:
+                        a = 0
+                    if b > wl - 1:
+                        b = wl - 1
+                    if a <= b and pre[yy, b + 1] - pre[yy, a] != b - a + 1:
+                        keep = False
+                i += 1
+            if keep:
+                acc += 1
+            ero[y, x + 1] = acc
+    # dilation of the erosion: some in-image pixel under the element is set
+    n = 0
+    sx = 0
+    sy = 0
+    for y in range(hl):
+        for x in range(wl):
+            hit = False
+            i = 0
+            while not hit and i < ne:
+                yy = y + i - r
+                if 0 <= yy < hl and open_lo[i] <= open_hi[i]:
+                    a = x + open_lo[i]
+                    b = x + open_hi[i]
+                    if a < 0:
+                        a = 0
+                    if b > wl - 1:
+                        b = wl - 1
+                    if a <= b and ero[yy, b + 1] - ero[yy, a] > 0:
+                        hit = True
+                i += 1
+            if hit:
+                n += 1
+                sx += x
+                sy += y
+    if n == 0:
+        return low_res_mean(cls, rx0, ry0, rx1, ry1, klass)
+    inv = 1.0 / n
+    return n, np.float64(sx) * inv, np.float64(sy) * inv
+
+
 # -- cuff rings ---------------------------------------------------------------------------
 
 
@@ -815,7 +895,8 @@ FLAG_MERGED, FLAG_JUMP = 1, 2
 
 
 @_jit
-def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, ids, span_lo, span_hi):
+def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, ids, span_lo, span_hi,
+               trunk_lo, trunk_hi):
     """§3 steps 2-4 of one view, on find_body's classes.
 
     cls : (h, w) int8 window classes (-1 = background or unknown); the rectangle is
@@ -823,7 +904,8 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
     prior : (B, 2) float64 full-resolution px predictions (NaN = none), or (0, 2).
     prev, vel, usual : (B, 2), (B, 2), (B,) float64, Track2D's state, updated in place.
     params : float64 (P_*), ids : int64 (I_*); span_lo, span_hi : the cuff element's
-        column offsets per row (Track2D._span_lo / _span_hi).
+        column offsets per row (Track2D._span_lo / _span_hi); trunk_lo, trunk_hi : the
+        torso opening's element the same way (length 0: no opening).
 
     Returns (uv (B, 2) full px, count (B,), reliability (B,), flags (F, 4) int64,
     cuffs_uv (4, 2) full px, cuffs_count (4,), hands, feet): hands and feet are
@@ -846,7 +928,7 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
             flags[i, c] = -1
     nf = 0
     # (2) the torso from every 2nd pixel
-    n_shirt, mu, mv = low_res_mean(cls, rx0, ry0, rx1, ry1, ids[I_SHIRT])
+    n_shirt, mu, mv = low_res_mean_open(cls, rx0, ry0, rx1, ry1, ids[I_SHIRT], trunk_lo, trunk_hi)
     if n_shirt:
         uv[ids[I_TORSO], 0] = mu * 2 + x0
         uv[ids[I_TORSO], 1] = mv * 2 + y0
@@ -1242,7 +1324,7 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
 @_jit
 def track_frame(image, factor, int_w, int_h, last, margin, edge,
                 model, pixels, model_w, use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap,
-                prior, prev, vel, usual, params, ids, span_lo, span_hi):
+                prior, prev, vel, usual, params, ids, span_lo, span_hi, trunk_lo, trunk_hi):
     """Track2D.process of one frame on the numba path: find_body in the window around the
     last rectangle, or the whole frame (Track2D._find_body's rules), then track_view.
 
@@ -1287,7 +1369,7 @@ def track_frame(image, factor, int_w, int_h, last, margin, edge,
         empty = (e2, e1, e2, e1, e1)
         return False, False, rect, (e2, e1, np.empty(0), np.empty((0, 4), np.int64), e2, e1, empty, empty)
     out = track_view(cls, np.int64(0), np.int64(0), ax1 - ax0, ay1 - ay0, rect, prior, prev, vel, usual, params,
-                     ids, span_lo, span_hi)
+                     ids, span_lo, span_hi, trunk_lo, trunk_hi)
     return True, windowed, rect, out
 
 

@@ -76,7 +76,12 @@ class Track2DConfig:
     #: px per frame the foreground rectangle may grow or move before the search window
     #: around the last one falls back to the whole frame; None: always the whole frame.
     window_px: int | None = 12
-    trunk_open_px: int = 0  # opening at the low resolution to drop the sleeves; 0 = off (measured: no gain)
+    #: The torso centroid's opening (§3 step 2, [our choice]): an ellipse this many px
+    #: wide (at the low resolution, every 2nd internal px; odd) removes the long sleeves,
+    #: narrower than it, from the shirt pixels and keeps the trunk, wider than it; raised
+    #: sleeves no longer pull the centroid up and back. 0 = off (the seed's centroid).
+    #: bench/accuracy.py, pooled MPJPE: off 5.58 cm, 5 px 5.24, 7 px 5.23.
+    trunk_open_px: int = 7
     #: "numba": the per-pixel work in compiled kernels (stages/_kernels.py); "numpy": the
     #: same decisions with numpy and OpenCV calls (the reference; the outputs are equal).
     kernel: str = "numba"
@@ -273,6 +278,8 @@ class Track2D:
         self.vel = np.zeros((len(BLOBS), 2))
         self.usual_area = np.full(len(BLOBS), np.nan)  # running mean of each blob's pixel count
         k = config.trunk_open_px
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0 or (k > 0 and k % 2 == 0):
+            raise ValueError(f"config.trunk_open_px: expected 0 or an odd int, got {k!r}")
         self._trunk_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)) if k > 0 else None
         r = int(np.ceil(config.cuff_radius_px))
         self._cuff_r = r
@@ -338,6 +345,18 @@ class Track2D:
                 if on.size != on[-1] - on[0] + 1:
                     raise ValueError("cuff element: expected one run of columns per row")
                 self._span_lo[i], self._span_hi[i] = on[0] - self._cuff_r, on[-1] - self._cuff_r
+        # the torso opening's element the same way (none: no rows)
+        self._trunk_lo = np.zeros(0, np.int64)
+        self._trunk_hi = np.zeros(0, np.int64)
+        if self._trunk_kernel is not None:
+            kt = self._trunk_kernel
+            rt = len(kt) // 2
+            self._trunk_lo = np.ones(len(kt), np.int64)
+            self._trunk_hi = np.zeros(len(kt), np.int64)
+            for i, row in enumerate(kt):
+                on = np.flatnonzero(row)
+                if on.size:
+                    self._trunk_lo[i], self._trunk_hi[i] = on[0] - rt, on[-1] - rt
         cfg = self.cfg
         if cfg.kmeans_iters < 1:
             raise ValueError(f"config.kmeans_iters: expected >= 1, got {cfg.kmeans_iters}")
@@ -367,7 +386,8 @@ class Track2D:
             warnings.filterwarnings("ignore", message=".*[Cc]ache.*", category=numba_warning())
             _kernels.track_frame(tiny, f, 1, 1, self._no_rect, self._margin_k, self._edge, *self._bg_args,
                                  self._no_prior, np.full((nb, 2), np.nan), np.zeros((nb, 2)), np.full(nb, np.nan),
-                                 self._params, self._ids, self._span_lo, self._span_hi)
+                                 self._params, self._ids, self._span_lo, self._span_hi, self._trunk_lo,
+                                 self._trunk_hi)
 
     def close(self) -> None:
         self._open = False
@@ -548,7 +568,7 @@ class Track2D:
         found, windowed, rect, out = k.track_frame(
             src.reshape(src.shape[0], -1), self._crop_factor or 1, self.int_w, self.int_h, last, self._margin_k,
             self._edge, *self._bg_args, self._no_prior if prior_uv is None else prior_uv, self.prev, self.vel,
-            self.usual_area, self._params, self._ids, self._span_lo, self._span_hi,
+            self.usual_area, self._params, self._ids, self._span_lo, self._span_hi, self._trunk_lo, self._trunk_hi,
         )
         if not found:
             self.reset()
