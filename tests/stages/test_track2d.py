@@ -197,6 +197,26 @@ def test_torso_opening_drops_the_sleeves(lut, background, kernel):
         tracker(lut, background, trunk_open_px=4)
 
 
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_cuff_surrounding_its_hand_is_dropped(lut, background, kernel):
+    """A hand in front of the shirt: its cuff ring is shirt all round, the ring's centroid
+    falls on the hand itself, not at the sleeve; the cuff is dropped (NaN) while the
+    other hand's, at its sleeve's end, is kept. cuff_min_offset=0 keeps both."""
+    from blobmocap.stages.track2d import CUFFS
+
+    body = default_body()
+    body["right_hand"] = (body["head"][0] - 15, 230)  # over the trunk
+    img, _ = render(body, seed=29)
+    li, ri = CUFFS.index("left_wrist"), CUFFS.index("right_wrist")
+    out = tracker(lut, background, kernel=kernel).process(0, 0, img)
+    rh = out.blobs.uv[BLOB_INDEX["right_hand"]]
+    assert np.linalg.norm(rh - body["right_hand"]) < 3.0  # the hand itself is found
+    assert np.isnan(out.cuffs_uv[ri]).all() and out.cuffs_count[ri] == 0
+    assert np.isfinite(out.cuffs_uv[li]).all()
+    kept = tracker(lut, background, kernel=kernel, cuff_min_side=0.0).process(0, 0, img)
+    assert np.linalg.norm(kept.cuffs_uv[ri] - rh) < 6.0  # on the hand: what the gate drops
+
+
 def test_no_frame_and_no_person(lut, background):
     tr = tracker(lut, background)
     out = tr.process(5, 123, None)

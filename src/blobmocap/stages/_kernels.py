@@ -827,13 +827,15 @@ def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
 
 
 @_jit
-def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi):
+def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi, cu, cv):
     """The cuff ring of one part: pixels of class ``klass`` in the roi window [wx0, wx1) x
     [wy0, wy1) (the roi is ``cls[ry0:, rx0:]``) that the dilation (cv2.dilate, element rows ``span_lo[i]..span_hi[i]``
     column offsets at row offset i - r, r = len // 2) of the part reaches. The part is
     the pixels ``labels == label`` of a label image whose pixel (0, 0) is roi px (ox, oy).
 
-    Returns (count, mean column, mean row) roi px, as cv2.mean over the ring.
+    Returns (count, mean column, mean row, one-sidedness) roi px, as cv2.mean over the
+    ring, and the mean resultant length of the unit vectors from (cu, cv) (roi px) to its
+    pixels (Track2DConfig.cuff_min_side).
     """
     ww = wx1 - wx0
     wh = wy1 - wy0
@@ -852,6 +854,8 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
     n = 0
     sx = 0
     sy = 0
+    ux = 0.0
+    uy = 0.0
     for y in range(wh):
         for x in range(ww):
             if cls[ry0 + wy0 + y, rx0 + wx0 + x] != klass:
@@ -872,10 +876,16 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
                 n += 1
                 sx += wx0 + x
                 sy += wy0 + y
+                dx = wx0 + x - cu
+                dy = wy0 + y - cv
+                d = math.sqrt(dx * dx + dy * dy)
+                if d > 0:
+                    ux += dx / d
+                    uy += dy / d
     if n == 0:
-        return 0, 0.0, 0.0
+        return 0, 0.0, 0.0, 0.0
     inv = 1.0 / n
-    return n, np.float64(sx) * inv, np.float64(sy) * inv
+    return n, np.float64(sx) * inv, np.float64(sy) * inv, math.sqrt(ux * ux + uy * uy) * inv
 
 
 # -- §3 steps 2-4: one view's blobs, cuff points and candidates ---------------------------
@@ -889,7 +899,7 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
 # ids: the COLOR_CLASSES and blob indices track_view needs, in this order
 I_SKIN, I_SHIRT, I_TROUSERS, I_SOCKS, I_TORSO, I_HEAD, I_LH, I_RH, I_LF, I_RF = range(10)
 # params: the Track2DConfig values, in this order
-P_GATE, P_JUMP, P_MIN_REGION, P_N_MIN, P_ITERS, P_SCALE = range(6)
+P_GATE, P_JUMP, P_MIN_REGION, P_N_MIN, P_ITERS, P_SCALE, P_CUFF_SIDE = range(7)
 #: Flag rows of track_view: (kind, blob, blob, blob), -1 = none.
 FLAG_MERGED, FLAG_JUMP = 1, 2
 
@@ -1275,7 +1285,8 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
         if math.isfinite(uv[b, 0]) and p >= 0:
             _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comps[p_class[p]], comp_ox[p_class[p]], comp_oy[p_class[p]],
                        p_kind, p_label, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                       ids[I_SHIRT] if p_class[p] == 0 else ids[I_TROUSERS], span_lo, span_hi, x0, y0)
+                       ids[I_SHIRT] if p_class[p] == 0 else ids[I_TROUSERS], span_lo, span_hi, x0, y0,
+                       p_uv, p_count, params[P_CUFF_SIDE])
             if p_cuff[p, 0] > 0:
                 cuffs_uv[k, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
                 cuffs_uv[k, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
@@ -1309,11 +1320,11 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
     hands = _candidates(seen[0, : nseen[0]], ids[I_HEAD], ids[I_SHIRT], n_min, scale,
                         cls, rx0, ry0, roi_w, roi_h, comps[0], comp_ox[0], comp_oy[0],
                         p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                        span_lo, span_hi, x0, y0)
+                        span_lo, span_hi, x0, y0, params[P_CUFF_SIDE])
     feet = _candidates(seen[1, : nseen[1]], np.int64(-1), ids[I_TROUSERS], n_min, scale,
                        cls, rx0, ry0, roi_w, roi_h, comps[1], comp_ox[1], comp_oy[1],
                        p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                       span_lo, span_hi, x0, y0)
+                       span_lo, span_hi, x0, y0, params[P_CUFF_SIDE])
     fl = np.empty((nf, 4), np.int64)
     for i in range(nf):
         for c in range(4):
@@ -1523,8 +1534,9 @@ def _heuristic_labels(blob_ids, claimed, free, r_cx, r_cy, rect, ids):
 
 @_helper
 def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0):
-    """Track2D._cuff of part p into p_cuff[p] (count, u, v internal px), once."""
+               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, p_count, min_side):
+    """Track2D._cuff of part p into p_cuff[p] (count, u, v internal px), once; min_side:
+    Track2DConfig.cuff_min_side."""
     if p_cuff[p, 0] >= 0:
         return
     r = span_lo.shape[0] // 2
@@ -1541,8 +1553,9 @@ def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_
             if pix_c[t] == p_label[p]:
                 labels[pix_y[t] - wy0, pix_x[t] - wx0] = 1
         label, lox, loy = np.int64(1), wx0, wy0
-    n, mu, mv = ring_mean(labels, label, lox, loy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi)
-    if n >= 2:
+    n, mu, mv, side = ring_mean(labels, label, lox, loy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi,
+                                p_uv[p, 0] - x0, p_uv[p, 1] - y0)
+    if n >= 2 and side >= min_side:
         p_cuff[p, 0] = n
         p_cuff[p, 1] = mu + x0
         p_cuff[p, 2] = mv + y0
@@ -1553,7 +1566,7 @@ def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_
 @_helper
 def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy,
                 p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                span_lo, span_hi, x0, y0):
+                span_lo, span_hi, x0, y0, min_side):
     """Track2D._candidates: the largest four parts of n_min pixels or more (ties in the
     order seen) other than ``exclude``'s, with their cuff points (class ``klass``)."""
     keep = np.empty(seen.shape[0], np.int64)
@@ -1581,7 +1594,7 @@ def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h,
         cnt[q] = p_count[p]
         lab[q] = p_blob[p]
         _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0)
+                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, p_count, min_side)
         if p_cuff[p, 0] > 0:
             cuv[q, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
             cuv[q, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5

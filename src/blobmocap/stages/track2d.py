@@ -72,6 +72,14 @@ class Track2DConfig:
     gate_px: float = 15.0  # search radius around a prediction (a hand moves < 10 px a frame)
     max_jump_px: float = 40.0  # a larger jump from the prediction is a failure
     cuff_radius_px: float = 5.0  # ring around a hand/foot region for its cuff point
+    #: A cuff ring must lie on one side of its part [our choice]: the mean resultant
+    #: length of the unit vectors from the part's centroid to the ring's pixels is at
+    #: least this (1: all in one direction; a half ring 2/pi = 0.64; a ring all round 0),
+    #: else the cuff is dropped. A ring that wraps round more than half the part is a
+    #: hand in front of the shirt, or a foot before the other trouser leg: its centroid
+    #: falls on the part, not at the sleeve or trouser hem. 0 = keep every cuff.
+    #: bench/accuracy.py pooled MPJPE: 0 (keep all) 5.23 cm, 0.5 5.29, 2/pi 5.09.
+    cuff_min_side: float = 2.0 / math.pi
     kmeans_iters: int = 6
     #: px per frame the foreground rectangle may grow or move before the search window
     #: around the last one falls back to the whole frame; None: always the whole frame.
@@ -212,17 +220,24 @@ class _NumpyPixels:
         )
         return ox, oy, comp, stats, cents
 
-    def ring(self, part: _Part, klass: int, win) -> tuple[int, float, float]:
-        """(count, mean column, mean row) roi px of the class-``klass`` pixels in roi
-        window ``win`` that the cuff element's dilation of ``part`` reaches."""
+    def ring(self, part: _Part, klass: int, win, centre) -> tuple[int, float, float, float]:
+        """(count, mean column, mean row, one-sidedness) roi px of the class-``klass``
+        pixels in roi window ``win`` that the cuff element's dilation of ``part`` reaches;
+        one-sidedness is the mean resultant length of the unit vectors from ``centre``
+        (roi px) to those pixels (see Track2DConfig.cuff_min_side)."""
         wx0, wy0, wx1, wy1 = win
         ring = cv2.dilate(part.mask(wx0, wy0, wx1, wy1), self.tr._cuff_kernel)
         ring &= self.mask(klass)[wy0:wy1, wx0:wx1].view(np.uint8)
         n = cv2.countNonZero(ring)
         if n == 0:
-            return 0, 0.0, 0.0
+            return 0, 0.0, 0.0, 0.0
         mu, mv = cv2.mean(self.tr._grid[wy0:wy1, wx0:wx1], mask=ring)[:2]
-        return n, mu, mv
+        ys, xs = np.nonzero(ring)
+        dx, dy = xs + (wx0 - centre[0]), ys + (wy0 - centre[1])
+        d = np.hypot(dx, dy)
+        away = d > 0
+        side = math.hypot(float((dx[away] / d[away]).sum()), float((dy[away] / d[away]).sum())) / n
+        return n, mu, mv, side
 
 
 class Track2D:
@@ -281,6 +296,8 @@ class Track2D:
         if isinstance(k, bool) or not isinstance(k, int) or k < 0 or (k > 0 and k % 2 == 0):
             raise ValueError(f"config.trunk_open_px: expected 0 or an odd int, got {k!r}")
         self._trunk_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)) if k > 0 else None
+        if not (0.0 <= config.cuff_min_side <= 1.0):
+            raise ValueError(f"config.cuff_min_side: expected a number in [0, 1], got {config.cuff_min_side!r}")
         r = int(np.ceil(config.cuff_radius_px))
         self._cuff_r = r
         self._cuff_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
@@ -360,9 +377,10 @@ class Track2D:
         cfg = self.cfg
         if cfg.kmeans_iters < 1:
             raise ValueError(f"config.kmeans_iters: expected >= 1, got {cfg.kmeans_iters}")
-        params = np.zeros(6)
-        params[[_kernels.P_GATE, _kernels.P_JUMP, _kernels.P_MIN_REGION, _kernels.P_N_MIN, _kernels.P_ITERS, _kernels.P_SCALE]] = (
-            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale)
+        params = np.zeros(7)
+        params[[_kernels.P_GATE, _kernels.P_JUMP, _kernels.P_MIN_REGION, _kernels.P_N_MIN, _kernels.P_ITERS, _kernels.P_SCALE,
+                _kernels.P_CUFF_SIDE]] = (
+            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale, cfg.cuff_min_side)
         self._params = params
         ids = np.zeros(10, np.int64)
         for i, v in ((_kernels.I_SKIN, SKIN), (_kernels.I_SHIRT, SHIRT), (_kernels.I_TROUSERS, TROUSERS),
@@ -612,8 +630,8 @@ class Track2D:
             bx0, by0, bx1, by1 = part.box
             h, w = px.shape
             win = (max(bx0 - r, 0), max(by0 - r, 0), min(bx1 + r, w), min(by1 + r, h))
-            n, mu, mv = px.ring(part, klass, win)  # roi px
-            if n >= 2:
+            n, mu, mv, side = px.ring(part, klass, win, (part.uv[0] - x0, part.uv[1] - y0))  # roi px
+            if n >= 2 and side >= self.cfg.cuff_min_side:
                 part.cuff = (np.array([mu + x0, mv + y0]), n)
             else:
                 part.cuff = (np.array([np.nan, np.nan]), 0)
