@@ -135,3 +135,33 @@ def test_no_candidates_gives_nan_hands_and_feet(rig4):
         assert np.isnan(bl.uv[[LH, RH, LF, RF]]).all()
         assert (bl.count[[LH, RH, LF, RF]] == 0).all()
     assert np.isnan(out.cuffs_uv).all()
+
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_feet_sharing_regions_give_two_points(rig4, kernel):
+    """Feet 14 cm apart, passing each other: view 0 sees only the left foot (the right
+    one hides behind it), view 1 only the right, view 3 one region between them, and
+    only view 2 sees both apart. Supported with exclusive candidates, the first point
+    takes every view and the second is left with one (a lost foot, held in place); the
+    association must give both feet, each with its own region in view 2."""
+    from blobmocap.stages.associate import AssociateConfig
+
+    feet = {LF: np.array([0.05, 0.07, 0.05]), RF: np.array([-0.03, -0.045, 0.05])}
+    mid = (feet[LF] + feet[RF]) / 2
+    seen_by = {0: [feet[LF]], 1: [feet[RF]], 2: [feet[LF], feet[RF]], 3: [mid]}
+    views = []
+    for v, cam in enumerate(rig4):
+        blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
+                        np.zeros(len(BLOBS)))
+        pts = np.array(seen_by[v])
+        n = len(pts)
+        cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.09, 0.0, 0.08]),
+                          np.full(n, 12, np.int64), np.full(n, -1, np.int64))
+        views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, Candidates.empty(), cand))
+    out = Associate().open(list(rig4), config=AssociateConfig(kernel=kernel)).process(views, TORSO, None)
+    got = {tuple(np.round(out.blobs[2].uv[b], 6)) for b in (LF, RF)}
+    want = {tuple(np.round(rig4[2].project(feet[b])[0], 6)) for b in (LF, RF)}
+    assert got == want  # both feet, each with its own region of view 2
+    for b in (LF, RF):
+        assert sum(np.isfinite(out.blobs[v].uv[b]).all() for v in range(4)) >= 2, BLOBS[b]

@@ -163,7 +163,8 @@ class Associate:
         points: dict[str, list] = {}
         for name, (a, b, reach, (ca, cb)) in _PAIRS.items():
             r = rays[name]
-            found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]])
+            found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]],
+                               shared=name == "feet")
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
@@ -291,12 +292,15 @@ class Associate:
             ok &= ~(np.sqrt(((X - torso) ** 2).sum(axis=1)) > reach)
         return X[ok]
 
-    def _find(self, r: _Rays, torso, reach, pred) -> list[tuple[np.ndarray, dict[int, int]]]:
+    def _find(self, r: _Rays, torso, reach, pred, shared: bool = False) -> list[tuple[np.ndarray, dict[int, int]]]:
         """Up to two 3-D points with their supporting candidates {view: index}.
 
         Support of a hypothesis in a view: that view's candidate nearest to its projection,
         if nearer than ``support_px`` and not used by the first point. The hypothesis with
         most supporting views wins, then the least summed distance, then the first.
+        When that leaves a single point and a candidate unexplained, :meth:`_shared_pair`
+        looks for two points that may share candidates (feet merged, or one behind the
+        other).
         """
         X = self._hypotheses(r, torso, reach, pred)
         H = len(X)
@@ -304,30 +308,38 @@ class Associate:
         views = [v for v, c in enumerate(cands) if c is not None and len(c.uv)]
         if H == 0 or len(views) < 2:
             return []
-        # (V, H, K) distance of each hypothesis' projection to each candidate of each view
-        # (inf: padding, or behind the camera)
+        # (V, H, 2) projections of the hypotheses and (V, K, 2) candidates (NaN padding)
         K = max(len(cands[v].uv) for v in views)
+        V = len(views)
+        P = np.empty((V, H, 2))
+        cuv = np.full((V, K, 2), np.nan)
+        for i, v in enumerate(views):
+            P[i] = self._project(v, X)
+            cuv[i, : len(cands[v].uv)] = cands[v].uv
         if self._k is not None:
-            V = len(views)
-            P = np.empty((V, H, 2))
-            cuv = np.full((V, K, 2), np.nan)
             ncand = np.empty(V, np.int64)
             rows = np.zeros((V, K), np.int64)
             for i, v in enumerate(views):
-                uv = cands[v].uv
-                P[i] = self._project(v, X)
-                cuv[i, : len(uv)] = uv
-                ncand[i] = len(uv)
-                rows[i, : len(uv)] = [r.row[v, k] for k in range(len(uv))]
+                n = len(cands[v].uv)
+                ncand[i] = n
+                rows[i, :n] = [r.row[v, k] for k in range(n)]
             pts, sup, nf = self._k.support_points(P, cuv, ncand, X, float(self.cfg.support_px), float(self.cfg.min_sep_m),
                                                   r.o, r.d, rows)
-            return [(pts[j].copy(), {v: int(sup[j, i]) for i, v in enumerate(views) if sup[j, i] >= 0}) for j in range(nf)]
-        D = np.full((len(views), H, K), np.inf)
-        for i, v in enumerate(views):
-            uv = cands[v].uv
-            diff = self._project(v, X)[:, None, :] - uv[None]
-            D[i, :, : len(uv)] = np.sqrt((diff * diff).sum(axis=2))
-        D[np.isnan(D)] = np.inf
+            found = [(pts[j].copy(), {v: int(sup[j, i]) for i, v in enumerate(views) if sup[j, i] >= 0}) for j in range(nf)]
+        else:
+            found = self._greedy(X, _distances(P, cuv), views, r)
+        if shared and len(found) == 1:
+            pair = self._shared_pair(X, _distances(P, cuv), views, found[0])
+            if pair is not None:
+                pts = [self._refine(support, r) for support, _ in pair]
+                if np.linalg.norm(pts[0] - pts[1]) >= self.cfg.min_sep_m:  # NaN: no point
+                    found = [(pts[0], pair[0][0]), (pts[1], pair[1][0])]
+        return found
+
+    def _greedy(self, X, D, views, r) -> list[tuple[np.ndarray, dict[int, int]]]:
+        """The numpy reference of stages/_kernels.support_points: D (V, H, K) px, the
+        distance of each hypothesis' projection to each candidate (inf: padding, or
+        behind the camera); modified (candidates used by the first point become inf)."""
         found: list[tuple[np.ndarray, dict[int, int]]] = []
         for _ in range(2):
             k = D.argmin(axis=2)  # (V, H)
@@ -351,6 +363,59 @@ class Associate:
                 if v in support:
                     D[i, :, support[v]] = np.inf  # used by this point
         return found
+
+    def _shared_pair(self, X, D, views, first) -> list[tuple[dict[int, int], int]] | None:
+        """Two points that may share candidates, in place of a single point ``first``
+        that leaves a candidate unexplained; None when no pair explains more.
+
+        One image region can be the image of both feet (or hands): they merge into one
+        region, or one hides behind the other on nearly the same line of sight. Two feet a
+        few centimetres apart then project within ``support_px`` of the same candidates,
+        and the greedy search's winner can be a point between them, supported by the left
+        foot in one view and the right foot in another; it takes every candidate, the
+        other foot is lost and held where it was while it walks on (CMU 131_02, crossing
+        steps). Here every pair of hypotheses at least ``min_sep_m`` apart is supported
+        with the nearest candidate of each view, shared or not; each point needs two
+        supporting views, at least one of them with a candidate of its own (a point made
+        of the other's candidates only is an echo). The pair that explains the most
+        distinct candidates wins, then the most supporting views, then the least summed
+        distance, then the first; it must explain more candidates than ``first`` does.
+        D: (V, H, K) px as in :meth:`_greedy`, unmodified.
+        """
+        V, H, K = D.shape
+        k = D.argmin(axis=2)  # (V, H)
+        dk = D.min(axis=2)
+        sup = dk < self.cfg.support_px
+        nsup = sup.sum(axis=0)
+        cand = np.where(sup, np.arange(V)[:, None] * K + k, -1)  # a candidate's id, -1 none
+        resid = np.where(sup, dk, 0.0).sum(axis=0)
+        hs = np.flatnonzero(nsup >= 2)
+        ia, ib = np.triu_indices(len(hs), 1)
+        a, b = hs[ia], hs[ib]
+        apart = ~(np.sqrt(((X[a] - X[b]) ** 2).sum(axis=1)) < self.cfg.min_sep_m)
+        differ = cand[:, a] != cand[:, b]  # (V, pairs): the two use different candidates
+        own_a = (sup[:, a] & differ).any(axis=0)
+        own_b = (sup[:, b] & differ).any(axis=0)
+        explained = nsup[a] + (sup[:, b] & differ).sum(axis=0)
+        ok = apart & own_a & own_b & (explained > len(first[1]))
+        if not ok.any():
+            return None
+        # lexicographic: explained, then supporting views, then residual, then order
+        score = np.where(ok, explained, -1)
+        best = ok & (score == score.max())
+        views_ab = np.where(best, nsup[a] + nsup[b], -1)
+        best &= views_ab == views_ab.max()
+        j = int(np.argmin(np.where(best, resid[a] + resid[b], np.inf)))
+        out = []
+        for h, g in ((a[j], b[j]), (b[j], a[j])):
+            # A shared candidate is the image of both, but its centroid sits nearer the
+            # one in front (or the larger share of a merge): it supports only the point it
+            # is nearer to, unless that leaves this point fewer than two views.
+            mine = sup[:, h] & ~((cand[:, h] == cand[:, g]) & (dk[:, g] < dk[:, h]))
+            if mine.sum() < 2:
+                mine = sup[:, h]
+            out.append(({v: int(k[i, h]) for i, v in enumerate(views) if mine[i]}, int(h)))
+        return out
 
     def _refine(self, support, r: _Rays) -> np.ndarray:
         rows = [r.row[v, k] for v, k in support.items()]
@@ -460,6 +525,15 @@ def _lsq_point(O: np.ndarray, D: np.ndarray) -> np.ndarray:
         (c01 * b0 + c11 * b1 + c12 * b2) / det,
         (c02 * b0 + c12 * b1 + c22 * b2) / det,
     ])
+
+
+def _distances(P: np.ndarray, cuv: np.ndarray) -> np.ndarray:
+    """(V, H, K) px distance of each projection P (V, H, 2) to each candidate cuv (V, K, 2);
+    inf where either is NaN (padding, a hypothesis behind the camera)."""
+    diff = P[:, :, None, :] - cuv[:, None, :, :]
+    D = np.sqrt((diff * diff).sum(axis=3))
+    D[np.isnan(D)] = np.inf
+    return D
 
 
 def _d(a, b) -> float:
