@@ -317,3 +317,154 @@ def test_bad_inputs_raise(rig4) -> None:
 def test_bad_config_raises(kwargs) -> None:
     with pytest.raises(ValueError, match="Fuse3DConfig"):
         Fuse3DConfig(**kwargs)
+
+
+# -- the numba kernel (stages/_fuse_kernels.py) against the numpy path ---------------------
+#
+# Fuse3DConfig(kernel="numba") (the default) and kernel="numpy" must make the same
+# decisions: the same views, masks, references and held flags, and xyz equal within
+# 1e-9 m (the last bits of BLAS sums may differ), frame after frame (the held positions
+# and the jump gate carry state). The inputs are random rigs (2 to 6 cameras
+# at random places), random points with pixel noise, outliers
+# (a view's centroid anywhere in the image, or two blobs swapped), NaN centroids, R = 0,
+# missing views and reliabilities with ties.
+
+
+def random_rig(rng, n_cams: int):
+    from blobmocap.calib.rig import Rig
+    from blobmocap.geometry.camera import Camera, look_at
+    from blobmocap.types import ImageSize
+
+    cams = []
+    for i in range(n_cams):
+        angle = rng.uniform(0, 2 * np.pi)
+        centre = np.array([rng.uniform(2.5, 5.0) * np.cos(angle), rng.uniform(2.5, 5.0) * np.sin(angle),
+                           rng.uniform(0.5, 3.0)])
+        target = rng.uniform([-0.5, -0.5, 0.5], [0.5, 0.5, 1.5])
+        R, t = look_at(centre, target)
+        f = rng.uniform(450, 800)
+        K = np.array([[f, 0.0, rng.uniform(300, 340)], [0.0, f * rng.uniform(0.99, 1.01), rng.uniform(220, 260)],
+                      [0.0, 0.0, 1.0]])
+        dist = np.array([rng.uniform(-0.15, 0.05), rng.uniform(-0.02, 0.05), rng.uniform(-1e-3, 1e-3),
+                         rng.uniform(-1e-3, 1e-3), rng.uniform(-0.01, 0.01)])
+        cams.append(Camera(f"cam_{i}", ImageSize(480, 640), K, dist, R, t))
+    return Rig(tuple(cams))
+
+
+def random_frames(rng, rig, n_frames: int, n_points: int):
+    """Per frame the C Blobs2D (some None) of points moving at random, with noise,
+    outliers, swaps, NaNs, counts under N_min and tied counts."""
+    C = len(rig)
+    xyz = rng.uniform([-1, -1, 0], [1, 1, 2], size=(n_points, 3))
+    frames = []
+    for frame in range(n_frames):
+        xyz = xyz + rng.normal(scale=0.05, size=xyz.shape)
+        if rng.random() < 0.2:  # a fast jump of one point (the gate)
+            xyz[rng.integers(n_points)] += rng.normal(scale=0.5, size=3)
+        counts = rng.choice([0, 5, 100, 400, 400, 900], size=(C, n_points))  # ties, and R = 0
+        if rng.random() < 0.5:
+            counts = rng.integers(0, 2000, size=(C, n_points))
+        views = views_of(rig, xyz, frame=frame, counts=counts, noise_px=rng.uniform(0, 2), rng=rng)
+        for c in range(C):
+            uv = views[c].uv.copy()
+            outliers = rng.random(n_points) < 0.15
+            uv[outliers] = rng.uniform([0, 0], [640, 480], size=(outliers.sum(), 2))
+            if n_points >= 2 and rng.random() < 0.2:
+                a, b = rng.choice(n_points, 2, replace=False)
+                uv[[a, b]] = uv[[b, a]]
+            uv[rng.random(n_points) < 0.1] = np.nan
+            views[c] = replace(views[c], uv=uv)
+        for c in range(C):
+            if rng.random() < 0.08:
+                views[c] = None
+        if all(v is None for v in views):
+            views[0] = views_of(rig, xyz, frame=frame)[0]
+        frames.append(views)
+    return frames
+
+
+def assert_same_fusion(fast, ref, a: Blobs3D, b: Blobs3D) -> None:
+    np.testing.assert_allclose(a.xyz, b.xyz, rtol=0, atol=1e-9)  # NaN where NaN
+    np.testing.assert_array_equal(a.views, b.views)
+    np.testing.assert_array_equal(a.held, b.held)
+    assert a.views.dtype == b.views.dtype and a.held.dtype == b.held.dtype
+    assert (a.frame, a.t_us) == (b.frame, b.t_us)
+    for name in ("last_used", "last_mask", "last_reference", "last_fallback", "last_jump"):
+        got, want = getattr(fast, name), getattr(ref, name)
+        assert got.dtype == want.dtype, name
+        np.testing.assert_array_equal(got, want, err_msg=name)
+    assert fast.jumps == ref.jumps
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize(
+    "cfg",
+    [dict(), dict(epipolar_m=None), dict(max_speed_mps=None), dict(min_views=3), dict(n_min=100.0),
+     dict(epipolar_m=0.2, max_speed_mps=2.0)],
+    ids=["default", "no_epipolar", "no_gate", "min3", "n_min", "wide"],
+)
+def test_kernel_agrees_with_numpy(seed, cfg) -> None:
+    rng = np.random.default_rng(seed)
+    rig = random_rig(rng, int(rng.integers(2, 7)))
+    fast = Fuse3D().open(rig, Fuse3DConfig(kernel="numba", **cfg))
+    ref = Fuse3D().open(rig, Fuse3DConfig(kernel="numpy", **cfg))
+    assert fast._kernel is not None and ref._kernel is None
+    fused = 0
+    for views in random_frames(rng, rig, 25, int(rng.integers(1, 11))):
+        a, b = fast.process(views), ref.process(views)
+        assert_same_fusion(fast, ref, a, b)
+        fused += int((b.views > 0).sum())
+    assert fused > 0 or len(rig) < cfg.get("min_views", 2)  # the frames are not all held
+
+
+def test_kernel_agrees_on_parallel_rays(rig4) -> None:
+    """A second camera at cam_0's pose sees every point along cam_0's ray: a parallel pair
+    (no epipolar agreement; the pairwise results take their special case). With only that
+    pair left, every blob holds."""
+    from blobmocap.calib.rig import Rig
+    from blobmocap.geometry.camera import Camera
+
+    c0 = rig4[0]
+    rig = Rig((*rig4, Camera("twin", c0.size, c0.K, c0.dist, c0.R, c0.t)))
+    fast, ref = Fuse3D().open(rig), Fuse3D().open(rig, Fuse3DConfig(kernel="numpy"))
+    for frame in range(3):
+        views = views_of(rig, XYZ + 0.01 * frame, frame=frame)
+        if frame == 2:
+            views = [views[0], None, None, None, views[4]]  # only the parallel pair
+        a, b = fast.process(views), ref.process(views)
+        assert_same_fusion(fast, ref, a, b)
+        if frame < 2:  # the twin never joins cam_0: a consistent set has one of them
+            assert not (ref.last_used[:, 0] & ref.last_used[:, 4]).any() and (b.views == 4).all()
+    assert b.held.all()
+
+
+def test_kernel_constants_match_the_geometry_module() -> None:
+    from blobmocap.geometry import rays
+    from blobmocap.stages import _fuse_kernels
+
+    assert _fuse_kernels.PARALLEL_SIN2 == rays._PARALLEL_SIN2
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_process_stacked_equals_process(rig4, kernel) -> None:
+    """The camera-first entry point gives what process gives on the same views."""
+    rng = np.random.default_rng(7)
+    a = Fuse3D().open(rig4, Fuse3DConfig(kernel=kernel))
+    b = Fuse3D().open(rig4, Fuse3DConfig(kernel=kernel))
+    for views in random_frames(rng, rig4, 10, 6):
+        views = [v if v is not None else Blobs2D(views[0].frame if views[0] else 0, 0, "", np.full((6, 2), np.nan),
+                                                 np.zeros(6, np.int64), np.zeros(6)) for v in views]
+        views = [replace(v, camera=cam.name, frame=views[0].frame, t_us=views[0].t_us) for v, cam in zip(views, rig4)]
+        out = a.process(views)
+        got = b.process_stacked(views[0].frame, views[0].t_us, np.stack([v.uv for v in views]),
+                                np.stack([v.reliability for v in views]))
+        assert_same_fusion(b, a, got, out)
+    with pytest.raises(ValueError, match="process_stacked"):
+        b.process_stacked(0, 0, np.zeros((4, 5, 2)), np.zeros((4, 5)))
+
+
+def test_other_settings_use_the_numpy_path(rig4) -> None:
+    for cfg in (dict(selection="fallback"), dict(selection="seed"), dict(method="lsq"), dict(max_reproj_px=3.0)):
+        assert Fuse3D().open(rig4, Fuse3DConfig(**cfg))._kernel is None
+    with pytest.raises(ValueError, match="Fuse3DConfig.kernel"):
+        Fuse3DConfig(kernel="cuda")

@@ -27,13 +27,20 @@ Our choices beyond the seed, each marked **[our choice]** where it is made:
 * A jump gate flags (keeps, but records) a fused position faster than ``max_speed_mps``
   from the blob's last fused position.
 
-Per-frame diagnostics are attributes of the stage (``last_used``, ``last_reference``,
-``last_fallback``, ``last_jump``) because :class:`~blobmocap.types.Blobs3D` carries only
+Two implementations (``Fuse3DConfig.kernel``): ``"numba"`` (default) runs the selection
+and eq. 4 of a frame in one compiled call (stages/_fuse_kernels.py: the default
+"consensus" selection with "eq4" and no pixel test; other settings use the numpy path);
+``"numpy"`` is the reference, which tests/stages/test_fuse3d.py checks it against (same
+views and held flags, xyz within 1e-9 m). Both undistort with OpenCV.
+
+Per-frame diagnostics are attributes of the stage (``last_used``, ``last_mask``,
+``last_reference``, ``last_fallback``, ``last_jump``) because :class:`~blobmocap.types.Blobs3D` carries only
 ``xyz``, ``views`` and ``held``.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -79,6 +86,9 @@ class Fuse3DConfig:
         flagged in ``Fuse3D.last_jump`` and counted, but kept. None disables it.
     selection : "consensus" (default), "fallback" or "seed": how views are selected, see the
         module docstring **[our choice]**; "seed" follows §4.1 literally.
+    kernel : "numba" (default): "consensus" + "eq4" without the pixel test run in one
+        compiled call (stages/_fuse_kernels.py), other settings in numpy; "numpy": always
+        the numpy path (the reference; the same results).
     """
 
     n_min: float | None = None
@@ -88,6 +98,7 @@ class Fuse3DConfig:
     min_views: int = 2
     max_speed_mps: float | None = 8.0
     selection: Selection = "consensus"
+    kernel: str = "numba"
 
     def __post_init__(self) -> None:
         for name in ("n_min", "epipolar_m", "max_reproj_px", "max_speed_mps"):
@@ -98,6 +109,8 @@ class Fuse3DConfig:
             raise ValueError(f"Fuse3DConfig.method: expected one of {_METHODS}, got {self.method!r}")
         if self.selection not in _SELECTIONS:
             raise ValueError(f"Fuse3DConfig.selection: expected one of {_SELECTIONS}, got {self.selection!r}")
+        if self.kernel not in ("numba", "numpy"):
+            raise ValueError(f"Fuse3DConfig.kernel: expected 'numba' or 'numpy', got {self.kernel!r}")
         if isinstance(self.min_views, bool) or not isinstance(self.min_views, int | np.integer) or self.min_views < 2:
             raise ValueError(f"Fuse3DConfig.min_views: expected an int >= 2, got {self.min_views!r}")
 
@@ -111,6 +124,7 @@ class Fuse3D:
     Diagnostics of the last processed frame (C cameras, B blobs):
 
     last_used : (B, C) bool, the views whose rays made each fused point (all False when held).
+    last_mask : (B,) int64, the same as bits: bit c set when camera c's ray was used.
     last_reference : (B,) int64, camera index of the reference ray (-1 when held).
     last_fallback : (B,) bool, the reference was not the most reliable candidate (the
         "fallback" or "consensus" selection rejected it).
@@ -130,6 +144,7 @@ class Fuse3D:
         self._xyz: np.ndarray | None = None
         self._fix_t_us: np.ndarray | None = None
         self.last_used = np.zeros((0, len(self._cameras)), dtype=bool)
+        self.last_mask = np.zeros(0, dtype=np.int64)
         self.last_reference = np.zeros(0, dtype=np.int64)
         self.last_fallback = np.zeros(0, dtype=bool)
         self.last_jump = np.zeros(0, dtype=bool)
@@ -176,8 +191,28 @@ class Fuse3D:
         self._subset_npairs = pairs.sum(axis=(1, 2))
         self._subset_size = self._subsets.sum(axis=1)
         self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
+        self._bits = np.int64(1) << np.arange(C, dtype=np.int64)  # (C,): last_mask = Σ used * bits
+        self._kernel = self._open_kernel(config)
         self._reset_state()
         return self
+
+    def _open_kernel(self, config: Fuse3DConfig):
+        """stages/_fuse_kernels, loaded (compiled the first time, then from its cache) and
+        called once on a tiny input so that the first frame is not slow; None where the
+        settings have no kernel (the numpy path runs) or numba is unavailable."""
+        fast = config.selection == "consensus" and config.method == "eq4" and config.max_reproj_px is None
+        if config.kernel != "numba" or not fast:
+            return None
+        try:
+            from blobmocap.stages import _fuse_kernels  # noqa: PLC0415
+        except ImportError as exc:  # as Track2D: no numba, the numpy path
+            warnings.warn(f"Fuse3D: numba kernel unavailable ({exc}); using the numpy path", RuntimeWarning, stacklevel=3)
+            return None
+        C = len(self._cameras)
+        _fuse_kernels.fuse_consensus(np.zeros((C, 1, 2)), np.zeros((1, C)), np.zeros((1, len(self._subsets))),
+                                     self._centers, self._R, 0.05, True, 2, True, 1e-6, 0, np.zeros((1, 3)),
+                                     np.zeros(1, np.int64))
+        return _fuse_kernels
 
     def close(self) -> None:
         """Forget the held positions (a later ``open`` starts afresh)."""
@@ -196,6 +231,34 @@ class Fuse3D:
         and ``t_us`` are those of the first present view.
         """
         uv, R, frame, t_us = self._gather(blobs)  # (C, B, 2) px, (C, B)
+        return self._fuse(uv, R, frame, t_us)
+
+    def process_stacked(self, frame: int, t_us: int, uv: np.ndarray, weight: np.ndarray) -> Blobs3D:
+        """``process`` from camera-first arrays (for a caller that holds them stacked: no
+        Blobs2D per view to build, the same result).
+
+        uv : (C, B, 2) float64 px, the centroids of every view (NaN = not seen).
+        weight : (C, B) float64, what ``process`` reads from each view's Blobs2D: the
+            reliability R, or the pixel count where ``config.n_min`` is set (0 = no ray).
+        """
+        C = len(self._cameras)
+        if C == 0:
+            raise ValueError("Fuse3D.process_stacked: the stage is not open")
+        uv = np.asarray(uv, dtype=np.float64)
+        R = np.asarray(weight, dtype=np.float64)
+        B = self._n_blobs if self._n_blobs is not None else (uv.shape[1] if uv.ndim == 3 else -1)
+        if uv.shape != (C, B, 2) or R.shape != (C, B):
+            raise ValueError(f"Fuse3D.process_stacked: expected uv ({C}, {B}, 2) and weight ({C}, {B}), "
+                             f"got {uv.shape} and {R.shape}")
+        if self.config.n_min is not None:
+            R = reliability(R, self.config.n_min)
+        self._start(B)
+        return self._fuse(uv, R, int(frame), int(t_us))
+
+    def _fuse(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int) -> Blobs3D:
+        """The frame's fusion from uv (C, B, 2) px and R (C, B) (see ``process``)."""
+        if self._kernel is not None:
+            return self._fuse_numba(uv, R, frame, t_us)
         cfg = self.config
         # (Array methods and few temporaries throughout: on 24 rays numpy's per-call
         # overhead is the whole cost.)
@@ -237,9 +300,39 @@ class Fuse3D:
         self._xyz = out
         self._fix_t_us[fused] = t_us
         self.last_used = selected & fused_col
+        self.last_mask = (self.last_used * self._bits).sum(axis=1)
         self.last_reference = np.where(fused, ref, -1)
         self.last_fallback = fused & (ref != best)
         return Blobs3D(frame=frame, t_us=t_us, xyz=out.copy(), views=views * fused, held=~fused)
+
+    def _fuse_numba(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int) -> Blobs3D:
+        """The frame's fusion in stages/_fuse_kernels.fuse_consensus (the numpy path's
+        decisions, see there); the undistortion and the subsets' summed R here, with
+        OpenCV and numpy as in the numpy path. Views that are no candidate are undistorted
+        too (cv2 gives NaN for NaN) and ignored by the kernel."""
+        cfg = self.config
+        # candidates and their summed R per subset as the numpy path computes them (the
+        # same rounding, so that tied sums pick the same subset)
+        valid = (R > 0) & np.isfinite(uv).all(axis=-1)  # (C, B)
+        R_bc = np.where(valid, R, -1.0).T  # (B, C), -1 = not a candidate
+        subset_sum = R_bc @ self._subset_mean  # (B, S)
+        xy = np.empty(uv.shape)
+        for c, (K, dist_coeffs) in enumerate(self._intrinsics):
+            xy[c] = cv2.undistortPoints(uv[c], K, dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+        gate = cfg.max_speed_mps is not None
+        xyz, views, held, used, ref, fallback, jump, mask = self._kernel.fuse_consensus(
+            xy, R_bc, subset_sum, self._centers, self._R,
+            0.0 if cfg.epipolar_m is None else cfg.epipolar_m, cfg.epipolar_m is not None, cfg.min_views,
+            gate, cfg.max_speed_mps / US_PER_S if gate else 0.0, t_us, self._xyz, self._fix_t_us,
+        )  # (self._fix_t_us is updated in place where fused)
+        self._xyz = xyz
+        self.last_used = used
+        self.last_mask = mask
+        self.last_reference = ref
+        self.last_fallback = fallback
+        self.last_jump = jump
+        self.jumps += int(jump.sum())
+        return Blobs3D(frame=frame, t_us=t_us, xyz=xyz.copy(), views=views, held=held)
 
     # -- helpers ----------------------------------------------------------------
     def _gather(self, blobs: Sequence[Blobs2D | None]) -> tuple[np.ndarray, np.ndarray, int, int]:
@@ -278,11 +371,15 @@ class Fuse3D:
         R = np.array([absent_r if b is None else getattr(b, field) for b in blobs], dtype=np.float64)
         if from_count:
             R = reliability(R, self.config.n_min)
+        self._start(B)
+        return uv, R, int(frame), int(first.t_us)
+
+    def _start(self, B: int) -> None:
+        """The first frame fixes the number of blobs B; nothing is held yet."""
         if self._n_blobs is None:
             self._n_blobs = B
             self._xyz = np.full((B, 3), np.nan)
             self._fix_t_us = np.zeros(B, dtype=np.int64)
-        return uv, R, int(frame), int(first.t_us)
 
     def _select(self, agree: np.ndarray, R_bc: np.ndarray, best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """View selection of §4.1 (b) per blob.
