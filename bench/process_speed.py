@@ -25,7 +25,11 @@ before numpy is imported, ``cv2.setNumThreads(1)``, and the process is pinned to
 (``os.sched_setaffinity``, Linux; ``--no-pin`` to skip) so that PyAV's decoder threads
 share that core too. Prints the figures and writes bench/results/process_speed.json.
 
-    .venv/bin/python bench/process_speed.py [--session DIR] [--seconds 4] [--repeats 3]
+``--kernel numpy`` runs every stage that has a ``kernel`` setting (Track2D, Associate,
+Fuse3D) on its numpy reference path instead of its numba kernels, to show the gain side
+by side (the same results; the JSON records which ran, under "kernel").
+
+    .venv/bin/python bench/process_speed.py [--session DIR] [--seconds 4] [--repeats 3] [--kernel numba|numpy]
 """
 
 from __future__ import annotations
@@ -78,12 +82,12 @@ def _decode_all(sources, n_frames: int) -> list[list[np.ndarray]]:
     return [list(fs) for fs in zip(*per_cam)]
 
 
-def _open_pipeline(inputs, height_m: float):
+def _open_pipeline(inputs, height_m: float, kernel: str):
     from blobmocap.body.model import BodyDims  # noqa: PLC0415
     from blobmocap.runtime.offline import FramePipeline  # noqa: PLC0415
 
     _, rig, _, _, _, lut, backgrounds = inputs
-    return FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(height_m), height_m)
+    return FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(height_m), height_m, kernel=kernel)
 
 
 def _run(pipe, frames, fps: float) -> float:
@@ -94,12 +98,17 @@ def _run(pipe, frames, fps: float) -> float:
 
 
 class _Timer:
-    """Wraps ``obj.process`` (an instance attribute shadows the method) and sums its time."""
+    """Wraps ``obj.process`` and, where it has one, ``obj.process_stacked`` (Fuse3D's
+    entry point for camera-first arrays, which the pipeline calls) and sums their time
+    (an instance attribute shadows the method)."""
 
     def __init__(self, obj) -> None:
         self.seconds = 0.0
-        inner = obj.process
+        for name in ("process", "process_stacked"):
+            if hasattr(obj, name):
+                setattr(obj, name, self._timed(getattr(obj, name)))
 
+    def _timed(self, inner):
         def timed(*a, **k):
             t0 = time.perf_counter()
             try:
@@ -107,7 +116,7 @@ class _Timer:
             finally:
                 self.seconds += time.perf_counter() - t0
 
-        obj.process = timed
+        return timed
 
 
 def main() -> int:
@@ -120,6 +129,8 @@ def main() -> int:
     ap.add_argument("--cameras", type=int, default=4, help="cameras to render (default: 4)")
     ap.add_argument("--repeats", type=int, default=3, help="timed repeats; medians are reported (default: 3)")
     ap.add_argument("--no-pin", action="store_true", help="do not pin the process to one CPU")
+    ap.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
+                    help="the stages' kernel setting: numba (default) or the numpy reference paths")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "process_speed.json",
                     help="result file (default: bench/results/process_speed.json)")
     args = ap.parse_args()
@@ -164,13 +175,13 @@ def main() -> int:
         n = len(frames)
 
         # -- stages, from memory -------------------------------------------------------
-        pipe = _open_pipeline(inputs, height)
+        pipe = _open_pipeline(inputs, height, args.kernel)
         _run(pipe, frames[: min(10, n)], fps)  # warm-up (imports, first allocations)
         pipe.close()
         stage_s = []
         windowed = 0.0
         for _ in range(args.repeats):
-            pipe = _open_pipeline(inputs, height)
+            pipe = _open_pipeline(inputs, height, args.kernel)
             stage_s.append(_run(pipe, frames, fps))
             windowed = sum(getattr(t, "windowed", 0) for t in pipe.trackers) / (n * len(pipe.trackers))
             pipe.close()
@@ -178,7 +189,7 @@ def main() -> int:
         # -- per stage (instrumented runs) ---------------------------------------------
         split_runs = []
         for _ in range(args.repeats):
-            pipe = _open_pipeline(inputs, height)
+            pipe = _open_pipeline(inputs, height, args.kernel)
             timers = {
                 "track2d": [_Timer(t) for t in pipe.trackers],
                 "fuse3d_labels": [_Timer(pipe.fuse_labels)],
@@ -197,7 +208,7 @@ def main() -> int:
         session_s = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            process_session(session, ProcessConfig(progress=False))
+            process_session(session, ProcessConfig(progress=False, kernel=args.kernel))
             session_s.append(time.perf_counter() - t0)
     finally:
         if tmp is not None:
@@ -216,6 +227,7 @@ def main() -> int:
         "image_size": [size.width, size.height],
         "frame_sets": n,
         "repeats": args.repeats,
+        "kernel": args.kernel,
         "single_core": {"pinned_cpu": pinned, "cv2_threads": cv2.getNumThreads(), "omp_openblas_threads": 1},
         "stages_s": stage_s,
         "decode_s": decode_s,
@@ -243,7 +255,7 @@ def main() -> int:
     }
     fs = result["frame_sets_per_s"]
     print(f"process speed: {len(rig)} cameras {size.width}x{size.height}, {n} frame-sets, median of {args.repeats}, "
-          f"one core{'' if pinned is not None else ' (not pinned)'}")
+          f"one core{'' if pinned is not None else ' (not pinned)'}, {args.kernel} kernels")
     print(f"  stages (decode excluded): {fs['stages_excluding_decode']:7.1f} frame-sets/s "
           f"({1000 * med_stage / n:.2f} ms each; target >= {TARGET_FPS:g}: {'met' if result['meets_target'] else 'NOT met'})")
     print(f"  decode only:              {fs['decode_only']:7.1f} frame-sets/s ({1000 * med_decode / n:.2f} ms each)")

@@ -43,6 +43,8 @@ class ProcessConfig:
     max_frames: int | None = None
     internal_width: int = 320
     use_cuffs: bool = True
+    #: the stages' kernel setting (FramePipeline.open): "numba", or "numpy" for the references
+    kernel: str = "numba"
 
 
 @dataclass
@@ -129,18 +131,26 @@ class FramePipeline:
     objects concurrently.
     """
 
-    def open(self, rig, lut, backgrounds, dims, height_m: float, internal_width: int = 320) -> "FramePipeline":
-        from blobmocap.stages.associate import Associate  # noqa: PLC0415
-        from blobmocap.stages.fuse3d import Fuse3D  # noqa: PLC0415
+    def open(self, rig, lut, backgrounds, dims, height_m: float, internal_width: int = 320,
+             kernel: str = "numba") -> "FramePipeline":
+        """kernel : "numba" (default) or "numpy", the ``kernel`` setting of every stage that
+        has one (Track2D, Associate, Fuse3D): "numpy" runs their reference paths (the same
+        results, slower; bench/process_speed.py --kernel compares the two)."""
+        from blobmocap.stages.associate import Associate, AssociateConfig  # noqa: PLC0415
+        from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
         from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
         from blobmocap.stages.track2d import Track2D, Track2DConfig  # noqa: PLC0415
 
         self.rig = rig
-        tcfg = Track2DConfig(internal_width=internal_width)
+        tcfg = Track2DConfig(internal_width=internal_width, kernel=kernel)
         self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
-        self.associate = Associate().open(list(rig), height_m=height_m)
-        self.fuse_labels = Fuse3D().open(list(rig))  # the torso, as each view labels it
-        self.fuse_blobs = Fuse3D().open(list(rig))  # the six blobs and the four cuff points
+        self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=kernel))
+        fcfg = Fuse3DConfig(kernel=kernel)
+        self.fuse_labels = Fuse3D().open(list(rig), fcfg)  # the torso, as each view labels it
+        self.fuse_blobs = Fuse3D().open(list(rig), fcfg)  # the six blobs and the four cuff points
+        # Camera.project's arithmetic without its per-call checks, for the priors (see
+        # _priors): per camera R, its third row, t and its third value, K and dist.
+        self._proj = [(c.R.T, c.R[2], c.t, c.t[2], c.K, c.dist) for c in rig]
         # the torso blob is the visible shirt's centroid: let the stage find where it sits
         # blobs and cuffs measured in images: the shirt centroid, cuffs up the limbs, the
         # subject's proportions measured from the session (see PoseConfig.for_images)
@@ -165,38 +175,56 @@ class FramePipeline:
         xyz[prev.views == 0] = np.nan
         return xyz
 
+    def _priors(self, pred: np.ndarray | None) -> list:
+        """The predicted blobs ``pred (B, 3)`` in every view (None without a prediction):
+        ``Camera.project`` per camera, the same operations without its argument checks
+        and its copies (``pred`` is a finite-or-NaN (B, 3) float64 array here)."""
+        if pred is None:
+            return [None] * len(self._proj)
+        zero = np.zeros(3)
+        priors = []
+        for R_T, R_z, t, t_z, K, dist in self._proj:
+            out = np.full((pred.shape[0], 2), np.nan)
+            z = pred @ R_z + t_z
+            ok = np.isfinite(z) & (z > 1e-9)
+            if ok.any():
+                uv, _ = cv2.projectPoints((pred[ok] @ R_T + t)[:, None, :], zero, zero, K, dist)
+                out[ok] = uv.reshape(-1, 2)
+            priors.append(out)
+        return priors
+
     def perceive(self, frame: int, t_us: int, images: list) -> "Perceived":
         """Everything before the IK: 2-D tracking, association, 3-D fusion."""
         from blobmocap.geometry.rays import reliability  # noqa: PLC0415
 
         pred = self._prediction()
-        priors = [None] * len(self.rig) if pred is None else [c.project(pred) for c in self.rig]
+        priors = self._priors(pred)
         views = [tr.process(frame, t_us, img, pr) for tr, img, pr in zip(self.trackers, images, priors)]
         flags: list[str] = [fl for v in views for fl in v.blobs.flags]
-        # the torso as the views label it: the association's reach test needs it
-        torso = self.fuse_labels.process([_rows(v.blobs, slice(0, 1)) for v in views])
+        # the torso as the views label it: the association's reach test needs it. (The
+        # fusions take camera-first arrays: what Fuse3D.process would stack from Blobs2D.)
+        torso = self.fuse_labels.process_stacked(
+            frame, t_us, np.array([v.blobs.uv[:1] for v in views]), np.array([v.blobs.reliability[:1] for v in views])
+        )
         assoc = self.associate.process(views, torso.xyz[0], pred)
         flags.extend(assoc.flags)
-        # one fusion for the six blobs and the four cuff points (10 points per view)
-        both = []
-        for i, bl in enumerate(assoc.blobs):
-            cc = assoc.cuffs_count[i]
-            both.append(
-                Blobs2D(
-                    frame, t_us, bl.camera,
-                    np.concatenate([bl.uv, assoc.cuffs_uv[i]]),
-                    np.concatenate([bl.count, cc]),
-                    np.concatenate([bl.reliability, reliability(cc, 2)]),
-                    bl.flags,
-                )
-            )
-        fused = self.fuse_blobs.process(both)
+        # one fusion for the six blobs and the four cuff points (10 points per view); a
+        # view without blobs (None) gives no rays, as in Fuse3D.process
         nb = len(BLOBS)
+        C = len(assoc.blobs)
+        uv = np.full((C, nb + assoc.cuffs_uv.shape[1], 2), np.nan)
+        weight = np.zeros(uv.shape[:2])
+        for i, bl in enumerate(assoc.blobs):
+            if bl is not None:
+                uv[i, :nb] = bl.uv
+                weight[i, :nb] = bl.reliability
+        uv[:, nb:] = assoc.cuffs_uv
+        weight[:, nb:] = reliability(assoc.cuffs_count, 2)
+        fused = self.fuse_blobs.process_stacked(frame, t_us, uv, weight)
         b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
         self.prev2, self.prev = self.prev, b3
-        used = self.fuse_blobs.last_used[:nb]  # (B, C) bool
-        mask = (used.astype(np.int64) << np.arange(used.shape[1])).sum(axis=1)
+        mask = self.fuse_blobs.last_mask[:nb]  # bit c: camera c's ray was used
         return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask)
 
     @staticmethod
@@ -284,7 +312,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         height = 1.70
         summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming 1.70 m")
     dims = BodyDims.from_height(height, ratios="mocap")
-    pipe = FramePipeline().open(rig, lut, backgrounds, dims, height, cfg.internal_width)
+    pipe = FramePipeline().open(rig, lut, backgrounds, dims, height, cfg.internal_width, cfg.kernel)
 
     out = paths.output
     out.mkdir(parents=True, exist_ok=True)
