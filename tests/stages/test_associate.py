@@ -165,3 +165,30 @@ def test_feet_sharing_regions_give_two_points(rig4, kernel):
     assert got == want  # both feet, each with its own region of view 2
     for b in (LF, RF):
         assert sum(np.isfinite(out.blobs[v].uv[b]).all() for v in range(4)) >= 2, BLOBS[b]
+
+
+def test_labels_guessed_without_a_facing_are_decided_at_the_first_facing(rig4):
+    """Frame 1 has no facing (no trouser-hem cuffs: the feet point nowhere), so left/right
+    is a guess ("init-unsure"); frame 2 has a facing: the pairs are labelled from it even
+    though the prediction (the tracked guess) says otherwise. After that the prediction
+    rules again."""
+    rng = np.random.default_rng(5)
+    first = make_views(rig4, rng)
+    first = [Tracked2D(t.blobs, t.cuffs_uv, t.cuffs_count, t.rect, t.hands,
+                       Candidates(t.feet.uv, t.feet.count, np.full_like(t.feet.cuff_uv, np.nan), t.feet.cuff_count,
+                                  t.feet.label))
+             for t in first]
+    stage = Associate().open(list(rig4))
+    out = stage.process(first, TORSO, None)
+    assert "init-unsure:hands" in out.flags and np.isnan(out.facing).all()
+    guessed = np.full((len(BLOBS), 3), np.nan)
+    guessed[LH], guessed[RH] = POINTS[RH], POINTS[LH]  # the guess went wrong
+    guessed[LF], guessed[RF] = POINTS[LF], POINTS[RF]
+    out = stage.process(make_views(rig4, rng), TORSO, guessed)
+    assert "init:hands" in out.flags
+    for v, cam in enumerate(rig4):
+        np.testing.assert_allclose(out.blobs[v].uv[LH], cam.project(POINTS[LH])[0], atol=1e-9)
+        np.testing.assert_allclose(out.blobs[v].uv[RH], cam.project(POINTS[RH])[0], atol=1e-9)
+    out = stage.process(make_views(rig4, rng), TORSO, guessed)  # decided: the prediction rules
+    assert not any(f.startswith("init") for f in out.flags)
+    np.testing.assert_allclose(out.blobs[0].uv[LH], rig4[0].project(POINTS[RH])[0], atol=1e-9)

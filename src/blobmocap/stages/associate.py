@@ -19,7 +19,8 @@ candidates: sock regions); the labels are decided once, in 3-D:
    positions; at initialisation, from the facing: the subject faces where the feet
    point (foot centre minus its cuff, the trouser hem, in 3-D), and the subject's left
    is ``up x forward`` of that (hands take the same facing; the seed assumes an
-   uncrossed pose at initialisation). A standing check swaps the feet when their
+   uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
+   the first frame, is labelled again from the first facing). A standing check swaps the feet when their
    labels contradict the facing for ``flip_frames`` frames in a row.
 
 The stage returns, per view, a Blobs2D whose hand and foot entries are the
@@ -129,6 +130,9 @@ class Associate:
         self.scale = height_m / 1.70
         self._disagree = 0
         self._facing = np.full(3, np.nan)
+        # pairs whose left/right was guessed without a facing (the first frames): decided
+        # again from the facing as soon as there is one
+        self._unsure = {name: False for name in _PAIRS}
         self._K = [c.K for c in self.cams]
         self._dist = [c.dist for c in self.cams]
         self._R = [c.R for c in self.cams]
@@ -444,6 +448,8 @@ class Associate:
 
     def _decide(self, found, pred, facing, name, flags) -> bool:
         """True when found[0] must be the *right* one (swap the slots)."""
+        if self._unsure[name] and np.all(np.isfinite(facing)) and len(found) == 2:
+            pred = None  # the guess is what is tracked: decide from the facing now
         if pred is not None and np.any(np.all(np.isfinite(pred), axis=1)):
             P = np.where(np.isfinite(pred), pred, np.inf)
             if len(found) == 2:
@@ -468,9 +474,11 @@ class Associate:
         if np.all(np.isfinite(facing)) and len(found) == 2:
             left = np.cross([0.0, 0.0, 1.0], facing)
             flags.append(f"init:{name}")
+            self._unsure[name] = False
             return bool((found[0][0] - found[1][0]) @ left < 0)
         if len(found) == 2:
             flags.append(f"init-unsure:{name}")
+            self._unsure[name] = True
         return False
 
     def _standing_check(self, found, facing, name, flags, swap: bool) -> bool:
