@@ -17,6 +17,7 @@ accuracy.png (per-joint errors pooled, MPJPE per clip).
     .venv/bin/python bench/accuracy.py                 # 4 real clips, 8 s each
     .venv/bin/python bench/accuracy.py --quick         # 2 s each: a smoke run
     .venv/bin/python bench/accuracy.py --work /tmp/acc --reuse   # keep / reuse renders
+    .venv/bin/python bench/accuracy.py --held-out      # 8 clips never used for a choice
 
 A clip whose processing fails is recorded with its error and left out of the pooled
 figures; the run goes on. When the output and the truth have different frames, the
@@ -60,6 +61,18 @@ DEFAULT_CLIPS: dict[str, str] = {
     "bandai_namco_motion/dataset-2/dataset-2_wave-both-hands_normal_001.bvh": "Bandai wave both hands (arms)",
     "bandai_namco_motion/dataset-2/dataset-2_walk-turn-left_normal_001.bvh": "Bandai walk, turn left (a turn)",
     "cmu_mocap/bvh/131_02.bvh": "CMU 131_02 walk",
+}
+#: Clips never used to choose a setting (``--held-out``): the check that nothing was
+#: tuned to the default four.
+HELD_OUT_CLIPS: dict[str, str] = {
+    "cmu_mocap/bvh/01_01.bvh": "CMU 01_01 forward jumps, turn around",
+    "cmu_mocap/bvh/131_01.bvh": "CMU 131_01 walk (stylised)",
+    "bandai_namco_motion/dataset-1/dataset-1_bow_normal_001.bvh": "Bandai bow",
+    "bandai_namco_motion/dataset-1/dataset-1_call_normal_001.bvh": "Bandai call",
+    "bandai_namco_motion/dataset-1/dataset-1_run_active_001.bvh": "Bandai run",
+    "bandai_namco_motion/dataset-1/dataset-1_walk_normal_001.bvh": "Bandai walk (dataset-1)",
+    "bandai_namco_motion/dataset-2/dataset-2_walk_normal_001.bvh": "Bandai walk (dataset-2)",
+    "bandai_namco_motion/dataset-2/dataset-2_wave-right-hand_normal_001.bvh": "Bandai wave right hand",
 }
 QUICK_SECONDS = 2.0
 #: File written into a session once synth finished, with the settings it was made with.
@@ -223,7 +236,7 @@ def figures_for(est_j: np.ndarray, truth_j: np.ndarray, est_b: np.ndarray, truth
 
 def run_clip(spec: str, path: Path | None, args, work: Path) -> tuple[dict, dict | None]:
     """Render, process and measure one clip: (result record, arrays for pooling or None)."""
-    label = DEFAULT_CLIPS.get(spec, Path(spec).name)
+    label = {**DEFAULT_CLIPS, **HELD_OUT_CLIPS}.get(spec, Path(spec).name)
     rec: dict = {"clip": spec, "label": label, "status": "ok", "error": None, "notes": []}
     if path is None:
         rec.update(status="missing", error=f"clip not found (as a path or under shared/data: {find_shared_data()})")
@@ -496,6 +509,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--clips", nargs="+", default=list(DEFAULT_CLIPS), metavar="CLIP",
                     help="motion clips (.bvh or .amc): paths, or paths relative to shared/data "
                     "($BLOBMOCAP_SHARED or ../shared/data) (default: " + ", ".join(DEFAULT_CLIPS) + ")")
+    ap.add_argument("--held-out", action="store_true",
+                    help="the 8 held-out clips instead (" + ", ".join(HELD_OUT_CLIPS) + "); overrides --clips")
     ap.add_argument("--seconds", type=float, default=8.0, help="seconds rendered per clip, from its start; a shorter clip is rendered whole (default: 8)")
     ap.add_argument("--quick", action="store_true", help=f"smoke run: {QUICK_SECONDS:g} s per clip (overrides --seconds)")
     ap.add_argument("--cameras", type=int, default=4, help="cameras per session (default: 4)")
@@ -506,6 +521,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     "belong to the benchmark (default: a temporary folder, deleted at the end)")
     ap.add_argument("--reuse", action="store_true", help="reuse a finished render in --work made with the same settings (process always reruns)")
     args = ap.parse_args(argv)
+    if args.held_out:
+        args.clips = list(HELD_OUT_CLIPS)
     if args.quick:
         args.seconds = QUICK_SECONDS
     if not args.seconds > 0 or args.cameras < 2:
@@ -538,7 +555,7 @@ def main(argv: list[str] | None = None) -> int:
     records, parts = [], []
     try:
         for spec in args.clips:
-            print(f"... {DEFAULT_CLIPS.get(spec, spec)}: rendering and processing {args.seconds:g} s", flush=True)
+            print(f"... {({**DEFAULT_CLIPS, **HELD_OUT_CLIPS}).get(spec, spec)}: rendering and processing {args.seconds:g} s", flush=True)
             rec, arrays = run_clip(spec, resolve_clip(spec, shared), args, work)
             records.append(rec)
             if arrays is None:
