@@ -743,6 +743,18 @@ def low_res_mean(cls, rx0, ry0, rx1, ry1, klass):
     return n, np.float64(sx) * inv, np.float64(sy) * inv
 
 
+@_helper
+def _row_span(pre, y, x, lo, hi, w):
+    """(set pixels, width) of row ``y``'s columns ``x + lo .. x + hi`` clipped to the
+    image [0, w), from the row's prefix sums ``pre[y]`` (pre[y, c]: set pixels left of
+    column c); (0, 0) for an empty span."""
+    a = x + lo if x + lo > 0 else 0
+    b = x + hi if x + hi < w - 1 else w - 1
+    if a > b:
+        return 0, 0
+    return pre[y, b + 1] - pre[y, a], b - a + 1
+
+
 @_jit
 def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
     """``low_res_mean`` after a binary opening of the subsampled mask, as
@@ -780,15 +792,9 @@ def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
             i = 0
             while keep and i < ne:
                 yy = y + i - r
-                if 0 <= yy < hl and open_lo[i] <= open_hi[i]:
-                    a = x + open_lo[i]
-                    b = x + open_hi[i]
-                    if a < 0:
-                        a = 0
-                    if b > wl - 1:
-                        b = wl - 1
-                    if a <= b and pre[yy, b + 1] - pre[yy, a] != b - a + 1:
-                        keep = False
+                if 0 <= yy < hl:
+                    n_set, width = _row_span(pre, yy, x, open_lo[i], open_hi[i], wl)
+                    keep = n_set == width
                 i += 1
             if keep:
                 acc += 1
@@ -803,15 +809,8 @@ def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
             i = 0
             while not hit and i < ne:
                 yy = y + i - r
-                if 0 <= yy < hl and open_lo[i] <= open_hi[i]:
-                    a = x + open_lo[i]
-                    b = x + open_hi[i]
-                    if a < 0:
-                        a = 0
-                    if b > wl - 1:
-                        b = wl - 1
-                    if a <= b and ero[yy, b + 1] - ero[yy, a] > 0:
-                        hit = True
+                if 0 <= yy < hl:
+                    hit = _row_span(ero, yy, x, open_lo[i], open_hi[i], wl)[0] > 0
                 i += 1
             if hit:
                 n += 1
