@@ -38,8 +38,11 @@ CUFFS = {  # wrists (hands) and trouser hems (feet): behind (-x) and above each 
 DISTRACTOR = np.array([1.6, 1.4, 0.6])  # skin-coloured thing out of the hands' reach
 
 
-def make_views(rig, rng, *, label_mode="shuffled", drop_view=None, empty_view=None):
-    """Tracked2D per camera with hand and foot candidates projected from POINTS."""
+def make_views(rig, rng, *, label_mode="shuffled", drop_view=None, empty_view=None, points=None, cuffs=None):
+    """Tracked2D per camera with hand and foot candidates projected from POINTS and
+    CUFFS (or ``points`` / ``cuffs``, dicts of the same form)."""
+    points = POINTS if points is None else points
+    cuffs_of = CUFFS if cuffs is None else cuffs
     views = []
     for v, cam in enumerate(rig):
         if v == drop_view:
@@ -58,8 +61,8 @@ def make_views(rig, rng, *, label_mode="shuffled", drop_view=None, empty_view=No
                 cand[kind] = Candidates.empty()
                 continue
             order = rng.permutation(len(ids))
-            pts = [POINTS[i] if i >= 0 else DISTRACTOR for i in ids]
-            cuffs = [CUFFS[i] if i >= 0 else DISTRACTOR + 0.05 for i in ids]
+            pts = [points[i] if i >= 0 else DISTRACTOR for i in ids]
+            cuffs = [cuffs_of[i] if i >= 0 else DISTRACTOR + 0.05 for i in ids]
             if label_mode == "shuffled":
                 labels = rng.permutation([a, b, -1][: len(ids)])
             else:
@@ -165,3 +168,149 @@ def test_feet_sharing_regions_give_two_points(rig4, kernel):
     assert got == want  # both feet, each with its own region of view 2
     for b in (LF, RF):
         assert sum(np.isfinite(out.blobs[v].uv[b]).all() for v in range(4)) >= 2, BLOBS[b]
+
+
+# -- the numba path (stages/_associate_kernels.py) against the numpy reference -----------
+#
+# AssociateConfig(kernel="numba") (the default) and kernel="numpy" must make the same
+# decisions: the same supporting candidates in every view (so the same 2-D entries,
+# counts and reliabilities, bit for bit), the same cuff points, the same flags; the 3-D
+# points and the facing may differ in the last bits of the geometry (1e-9 m).
+
+
+def _assert_same(fast, ref) -> None:
+    assert fast.flags == ref.flags
+    np.testing.assert_array_equal(fast.uv, ref.uv)
+    np.testing.assert_array_equal(fast.count, ref.count)
+    np.testing.assert_array_equal(fast.reliability, ref.reliability)
+    np.testing.assert_array_equal(fast.cuffs_uv, ref.cuffs_uv)
+    np.testing.assert_array_equal(fast.cuffs_count, ref.cuffs_count)
+    np.testing.assert_allclose(fast.points, ref.points, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.facing, ref.facing, rtol=0, atol=1e-9)
+    for f, r in zip(fast.blobs, ref.blobs):
+        assert (f is None) == (r is None)
+        if f is not None:
+            np.testing.assert_array_equal(f.uv, r.uv)
+            np.testing.assert_array_equal(f.reliability, r.reliability)
+            assert (f.frame, f.t_us, f.camera, f.flags) == (r.frame, r.t_us, r.camera, r.flags)
+
+
+def _pair(rig):
+    from blobmocap.stages.associate import AssociateConfig
+
+    fast = Associate().open(list(rig), config=AssociateConfig(kernel="numba"))
+    ref = Associate().open(list(rig), config=AssociateConfig(kernel="numpy"))
+    assert fast._k is not None and ref._k is None
+    return fast, ref
+
+
+def test_kernels_match_opencv_projection_and_undistortion(rig4):
+    """The closed formulas of _associate_kernels against cv2.projectPoints and
+    cv2.undistortPoints (with Associate's criterion): the same numbers bit for bit for
+    camera-frame points and pixels, and NaN behind the camera; from world points within
+    1e-9 px (1e-12 relative: points beside the camera project far out), as
+    Camera.project transforms them with numpy's BLAS product, which may round the last
+    bit differently."""
+    import cv2
+
+    from blobmocap.stages import _associate_kernels as ak
+    from blobmocap.stages.associate import _UNDISTORT_CRITERIA
+
+    rng = np.random.default_rng(11)
+    for cam in rig4:
+        uv = rng.uniform([-20.0, -20.0], [660.0, 500.0], (2000, 2))
+        uv[::97] = np.nan
+        ok = np.isfinite(uv).all(axis=1)
+        want = cv2.undistortPoints(uv[ok][:, None], cam.K, cam.dist, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+        got = ak.undistort_points(uv, cam.K, cam.dist, _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
+        np.testing.assert_array_equal(got[ok], want)
+        assert np.isnan(got[~ok]).all()
+        Xc = rng.uniform([-2.0, -2.0, 0.2], [2.0, 2.0, 6.0], (2000, 3))
+        want, _ = cv2.projectPoints(Xc[:, None], np.zeros(3), np.zeros(3), cam.K, cam.dist)
+        np.testing.assert_array_equal(ak.project_points(Xc, np.eye(3), np.zeros(3), cam.K, cam.dist), want[:, 0])
+        X = rng.uniform([-3.0, -3.0, -0.5], [3.0, 3.0, 2.5], (2000, 3))
+        X[:50] = cam.center - rng.uniform(0.1, 1.0, (50, 1)) * cam.R[2] + rng.normal(size=(50, 3)) * 0.05  # behind it
+        want = cam.project(X)
+        got = ak.project_points(X, cam.R, cam.t, cam.K, cam.dist)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def _jittered(rng, scale=0.03):
+    """POINTS / CUFFS moved by a few cm (a different scene per seed)."""
+    moved = {b: X + rng.normal(size=3) * scale for b, X in POINTS.items()}
+    cuffs = {b: CUFFS[b] + (moved[b] - POINTS[b]) for b in CUFFS}
+    return moved, cuffs
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_kernel_agrees_with_numpy(rig4, seed):
+    """Random scenes (jittered points, shuffled or no labels, a missing or an empty view,
+    no torso, no facing), then a short track with predictions: right, swapped, half unknown,
+    equidistant feet (the sideways test) and far away (the track gate)."""
+    rng = np.random.default_rng(100 + seed)
+    moved, cuffs = _jittered(rng)
+    if seed % 4 == 3:  # hems on the feet: no facing, so no left / right at initialisation
+        cuffs[LF], cuffs[RF] = moved[LF], moved[RF]
+    fast, ref = _pair(rig4)
+    opts = [{}, {"label_mode": "none"}, {"drop_view": seed % 4}, {"empty_view": seed % 4},
+            {"drop_view": seed % 4, "empty_view": (seed + 1) % 4}][seed % 5]
+    torso = TORSO if seed % 3 else np.full(3, np.nan)
+    preds = [None]
+    swapped = np.full((len(BLOBS), 3), np.nan)
+    swapped[LH], swapped[RH], swapped[LF], swapped[RF] = moved[RH], moved[LH], moved[RF], moved[LF]
+    preds.append(swapped)
+    right = swapped.copy()
+    right[[LH, RH, LF, RF]] = swapped[[RH, LH, RF, LF]]
+    preds.append(right)
+    half = right.copy()
+    half[[LH, RF]] = np.nan
+    preds.append(half)
+    middle = right.copy()
+    middle[[LF, RF]] = (moved[LF] + moved[RF]) / 2
+    preds.append(middle)
+    far = right + 1.0
+    preds.append(far)
+    for f, pred in enumerate(preds):
+        views = make_views(rig4, np.random.default_rng(seed * 31 + f), points=moved, cuffs=cuffs, **opts)
+        _assert_same(fast.process(views, torso, pred), ref.process(views, torso, pred))
+
+
+def test_kernel_agrees_with_numpy_through_a_flip(rig4):
+    """Feet tracked the wrong way round against the facing: after flip_frames frames the
+    standing check swaps them ("flip:feet"), in both paths on the same frame."""
+    fast, ref = _pair(rig4)
+    pred = np.full((len(BLOBS), 3), np.nan)
+    pred[LF], pred[RF] = POINTS[RF], POINTS[LF]  # the feet swapped
+    pred[LH], pred[RH] = POINTS[LH], POINTS[RH]
+    flips = 0
+    for f in range(40):
+        views = make_views(rig4, np.random.default_rng(f))
+        a = fast.process(views, TORSO, None if f == 0 else pred)
+        b = ref.process(views, TORSO, None if f == 0 else pred)
+        _assert_same(a, b)
+        flips += "flip:feet" in a.flags
+    assert flips >= 2
+
+
+def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
+    """The shared pair (Associate._shared_pair / _associate_kernels.shared_pair): feet
+    passing each other, seen apart in one view only (see the test above), at several
+    separations and positions."""
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        lf = np.array([0.05, 0.07, 0.05]) + rng.normal(size=3) * [0.05, 0.03, 0.01]
+        rf = lf + np.array([-0.08, -0.115, 0.0]) * rng.uniform(0.6, 1.6)
+        mid = (lf + rf) / 2
+        seen_by = {0: [lf], 1: [rf], 2: [lf, rf], 3: [mid]}
+        views = []
+        for v, cam in enumerate(rig4):
+            blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
+                            np.zeros(len(BLOBS)))
+            pts = np.array(seen_by[v])
+            n = len(pts)
+            cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.09, 0.0, 0.08]),
+                              np.full(n, 12, np.int64), np.full(n, -1, np.int64))
+            views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, Candidates.empty(), cand))
+        fast, ref = _pair(rig4)
+        _assert_same(fast.process(views, TORSO, None), ref.process(views, TORSO, None))

@@ -524,8 +524,10 @@ def test_kernels_compile_without_a_writable_cache(tmp_path):
 
 
 def test_associate_kernels_agree_with_numpy(rendered):
-    """stages/_kernels.ray_hypotheses and support_points (Associate's default) against
-    AssociateConfig(kernel="numpy"), frame by frame through the offline pipeline."""
+    """Associate's numba path (stages/_kernels.ray_hypotheses, support_points and
+    stages/_associate_kernels; the default) against AssociateConfig(kernel="numpy"),
+    frame by frame through the offline pipeline: the same decisions, the 3-D points and
+    the facing within 1e-9 (the last bits of the geometry may differ)."""
     from blobmocap.body.model import BodyDims
     from blobmocap.runtime.offline import FramePipeline
     from blobmocap.stages.associate import Associate, AssociateConfig
@@ -545,7 +547,8 @@ def test_associate_kernels_agree_with_numpy(rendered):
                 np.testing.assert_array_equal(va.uv, vb.uv)
                 np.testing.assert_array_equal(va.count, vb.count)
         np.testing.assert_array_equal(a.cuffs_uv, b.cuffs_uv)
-        np.testing.assert_array_equal(a.facing, b.facing)
+        np.testing.assert_allclose(a.facing, b.facing, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.points, b.points, rtol=0, atol=1e-9)
         assert a.flags == b.flags
         seen.append(int(np.isfinite(a.blobs[0].uv).all(axis=1).sum()) if a.blobs[0] is not None else 0)
         return a

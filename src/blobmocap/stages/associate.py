@@ -51,6 +51,9 @@ _ZERO3 = np.zeros(3)
 _NAN3 = np.full(3, np.nan)
 _NO_PRED = np.zeros((0, 3))
 _LIMBS = [LH, RH, LF, RF]
+_NAN23 = np.full((2, 3), np.nan)
+#: _associate_kernels.decide's flag codes → Associate's flags (+ the pair's name)
+_FLAG_NAMES = {1: "init:", 2: "init-unsure:", 3: "flip:"}
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,8 @@ class AssociateConfig:
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
-    #: "numba": the hypotheses and their support in compiled kernels (stages/_kernels.py);
-    #: "numpy": the same decisions with numpy (the reference).
+    #: "numba": the frame in compiled kernels (stages/_kernels.py, _associate_kernels.py);
+    #: "numpy": the same decisions with numpy and OpenCV (the reference).
     kernel: str = "numba"
     n_min: int = 6
 
@@ -73,13 +76,23 @@ class AssociateConfig:
 @dataclass(frozen=True)
 class Associated:
     """blobs: per view Blobs2D (hands and feet relabelled); cuffs_uv (C, 4, 2) px and
-    cuffs_count (C, 4) in track2d.CUFFS order; facing (3,) unit horizontal or NaN."""
+    cuffs_count (C, 4) in track2d.CUFFS order; facing (3,) unit horizontal or NaN.
+
+    The same blobs camera first, for a caller that fuses them (FramePipeline: no
+    restacking of the Blobs2D): uv (C, B, 2) px, count (C, B), reliability (C, B); a
+    missing view's rows are NaN / 0 / 0. points (4, 3) m: the association's 3-D hands
+    and feet (left_hand, right_hand, left_foot, right_foot; NaN where not found), before
+    the fusion (for tests and diagnostics)."""
 
     blobs: list[Blobs2D | None]
     cuffs_uv: np.ndarray
     cuffs_count: np.ndarray
     facing: np.ndarray
     flags: tuple[str, ...]
+    uv: np.ndarray
+    count: np.ndarray
+    reliability: np.ndarray
+    points: np.ndarray
 
 
 class _Rays:
@@ -98,34 +111,38 @@ class _Rays:
 
 
 class Associate:
-    """Speed: each view's centroids and cuff points are undistorted in one call, every
-    hypothesis is projected into a view in one call; the camera constants are stacked at
-    ``open`` (no per-call validation of ``Camera`` methods in the loop). The pairs of rays
-    and the support loop run in numba kernels (stages/_kernels.ray_hypotheses,
-    support_points; AssociateConfig(kernel="numpy") is the numpy reference, with the
-    same results): 1.4 ms a frame-set of 4 views instead of 2.2 ms. The projections
-    stay numpy + cv2.projectPoints, one call per view and kind: batching them would
-    change the last bits (BLAS matmul results depend on the number of rows)."""
+    """Two paths with the same decisions (tests/stages/test_associate.py compares them):
+
+    - ``kernel="numpy"``, the reference: per view, numpy and OpenCV (one
+      cv2.undistortPoints per view, one cv2.projectPoints per view and kind) and
+      Python bookkeeping of {view: candidate} supports;
+    - ``kernel="numba"``: the candidates as padded camera-first arrays (see
+      :meth:`_padded`), and a frame in a few compiled calls: the rays
+      (stages/_associate_kernels.candidate_rays, OpenCV's undistortion written out), the
+      hypotheses and their greedy support (stages/_kernels.ray_hypotheses,
+      support_points), the projections (_associate_kernels.project_hypotheses, the
+      closed formula of cv2.projectPoints), the shared pair, the facing, the left/right
+      decision and the outputs (_associate_kernels.shared_pair, facing_from, decide,
+      assign); supports stay arrays (candidate index per view, -1: none), and Python
+      is left with the padding, the flags' strings and the Blobs2D of each view.
+      About 0.35 ms a frame-set of 4 views (one core) against 1.4 ms with the kernels
+      of the hypotheses and support only, and 2.2 ms for the numpy path.
+
+    The camera constants are stacked at ``open``."""
 
     def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig()) -> "Associate":
         if config.kernel not in ("numba", "numpy"):
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         self.cams = list(cameras)
         self.cfg = config
-        self._k = None
+        self._k = self._ak = None
         if config.kernel == "numba":
             try:
-                from blobmocap.stages import _kernels  # noqa: PLC0415
+                from blobmocap.stages import _associate_kernels, _kernels  # noqa: PLC0415
 
-                self._k = _kernels
+                self._k, self._ak = _kernels, _associate_kernels
             except ImportError:  # as Track2D: the numpy path
-                self._k = None
-        if self._k is not None:
-            # load (or compile, the first time: ~4 s) the kernels now, not on the first frame
-            z3, one = np.zeros((2, 3)), np.ones((2, 3))
-            self._k.ray_hypotheses(np.zeros(2, np.int64), z3, one, 0.06, _NO_PRED, _NAN3, 1.0)
-            self._k.support_points(np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.ones(2, np.int64), np.zeros((1, 3)),
-                                   10.0, 0.08, z3, one, np.zeros((2, 1), np.int64))
+                self._k = self._ak = None
         self.scale = height_m / 1.70
         self._disagree = 0
         self._facing = np.full(3, np.nan)
@@ -136,7 +153,40 @@ class Associate:
         self._t = [c.t for c in self.cams]
         self._centers = np.stack([c.center for c in self.cams]) if self.cams else np.zeros((0, 3))
         self._principal = [c.K[:2, 2] for c in self.cams]
+        # camera-first constants of the kernels
+        C = len(self.cams)
+        self._Ks = np.array(self._K, dtype=np.float64).reshape(C, 3, 3)
+        self._dists = np.array(self._dist, dtype=np.float64).reshape(C, 5)
+        self._Rs = np.array(self._R, dtype=np.float64).reshape(C, 3, 3)
+        self._ts = np.array(self._t, dtype=np.float64).reshape(C, 3)
+        if self._k is not None and C:
+            self._warm_up()
         return self
+
+    def _warm_up(self) -> None:
+        """Load (or compile, the first time: ~10 s) the kernels now, not on the first
+        frame: one frame of two views with one hand each, with the argument types of
+        :meth:`_process_numba`."""
+        C = len(self.cams)
+        uv = np.full((C, 1, 2), np.nan)
+        n = np.zeros(C, np.int64)
+        n[:2] = 1
+        uv[:2, 0] = self._principal[0]
+        view, o, d, cuff_d = self._ak.candidate_rays(uv, uv, n, self._Ks, self._dists, self._Rs, self._centers,
+                                                     _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
+        X = self._k.ray_hypotheses(view, o, d, 0.06, np.zeros((2, 3)), _NAN3, 1.0)
+        X = np.zeros((1, 3)) if len(X) == 0 else X
+        P = self._ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
+        rows = np.zeros((C, 1), np.int64)
+        pts, sup, nf = self._k.support_points(P, uv, n, X, 10.0, 0.08, o, d, rows)
+        self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1)
+        self._ak.facing_from(pts, sup, nf, n, o, cuff_d, 0.15)
+        self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, 0, 0.35, 0.06, 0.06, 0.15, 0.1, 15)
+        B = len(BLOB_INDEX)
+        out_uv, out_cnt = np.full((C, B, 2), np.nan), np.zeros((C, B), np.int64)
+        cuv, ccnt, count = np.full((C, 4, 2), np.nan), np.zeros((C, 4), np.int64), np.zeros((C, 1), np.int64)
+        self._ak.assign(out_uv, out_cnt, cuv, ccnt, np.full((4, 3), np.nan), uv, count, uv, count, pts, sup, nf,
+                        LH, RH, 0, 1, False)
 
     def close(self) -> None:
         pass
@@ -144,10 +194,16 @@ class Associate:
     def process(self, views: Sequence[Tracked2D | None], torso: np.ndarray, pred: np.ndarray | None) -> Associated:
         """views: per camera; torso: (3,) fused torso blob (m, NaN if unknown);
         pred: (B, 3) predicted 3-D blobs for this frame (NaN = unknown) or None."""
+        if self._k is not None:
+            return self._process_numba(views, torso, pred)
+        return self._process_numpy(views, torso, pred)
+
+    def _outputs(self, views):
+        """Camera-first copies of the views' blobs with the hands and feet cleared (a
+        missing view: a row of NaN / 0), the cuffs (C, 4, 2) NaN and (C, 4) 0, and the
+        views present."""
         C = len(self.cams)
-        flags: list[str] = []
         present = [v for v, t in enumerate(views) if t is not None]
-        # camera-first copies of the views' blobs (a missing view: a row nobody reads)
         B = views[present[0]].blobs.uv.shape[0] if present else 0
         out_uv = np.full((C, B, 2), np.nan)
         out_cnt = np.zeros((C, B), np.int64)
@@ -156,8 +212,22 @@ class Associate:
             out_cnt[v] = views[v].blobs.count
         out_uv[:, _LIMBS] = np.nan
         out_cnt[:, _LIMBS] = 0
-        cuv = np.full((C, 4, 2), np.nan)
-        ccnt = np.zeros((C, 4), np.int64)
+        return out_uv, out_cnt, np.full((C, 4, 2), np.nan), np.zeros((C, 4), np.int64), present
+
+    def _result(self, views, present, out_uv, out_cnt, cuv, ccnt, points, flags) -> Associated:
+        rel = reliability(out_cnt, self.cfg.n_min)
+        blobs: list[Blobs2D | None] = [None] * len(views)
+        for v in present:
+            bl = views[v].blobs
+            blobs[v] = Blobs2D(bl.frame, bl.t_us, bl.camera, out_uv[v], out_cnt[v], rel[v], bl.flags)
+        # a missing view's cuffs stay NaN / 0, as before
+        return Associated(blobs, cuv, ccnt, self._facing.copy(), tuple(flags), out_uv, out_cnt, rel, points)
+
+    def _process_numpy(self, views, torso, pred) -> Associated:
+        """The reference path (AssociateConfig(kernel="numpy"))."""
+        flags: list[str] = []
+        out_uv, out_cnt, cuv, ccnt, present = self._outputs(views)
+        points4 = np.full((4, 3), np.nan)
         torso_ok = bool(np.all(np.isfinite(torso)))
         rays = self._rays(views)
         points: dict[str, list] = {}
@@ -168,6 +238,7 @@ class Associate:
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
+                points4[cuff] = X
                 for v, k in support.items():
                     c = r.cands[v]
                     out_uv[v, blob] = c.uv[k]
@@ -184,19 +255,80 @@ class Associate:
             found = points[name]
             if len(found) == 0:
                 continue
-            swap = self._decide(found, None if pred is None else pred[[a, b]], facing_now, name, flags)
+            swap = self._decide([X for X, _ in found], None if pred is None else pred[[a, b]], facing_now, name, flags)
             if swap:
-                out_uv[:, [a, b]] = out_uv[:, [b, a]]
-                out_cnt[:, [a, b]] = out_cnt[:, [b, a]]
-                cuv[:, [ca, cb]] = cuv[:, [cb, ca]]
-                ccnt[:, [ca, cb]] = ccnt[:, [cb, ca]]
-        rel = reliability(out_cnt, self.cfg.n_min)
-        blobs: list[Blobs2D | None] = [None] * len(views)
-        for v in present:
-            bl = views[v].blobs
-            blobs[v] = Blobs2D(bl.frame, bl.t_us, bl.camera, out_uv[v], out_cnt[v], rel[v], bl.flags)
-        # a missing view's cuffs stay NaN / 0, as before
-        return Associated(blobs, cuv, ccnt, facing_now.copy(), tuple(flags))
+                _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb)
+        return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
+
+    def _padded(self, views, name):
+        """A kind's candidates, camera first and padded: uv, cuff_uv (C, K, 2) px (NaN
+        padding), count, cuff_count (C, K), n (C,) the number of each view (0: a missing
+        view or none), K >= 1."""
+        C = len(self.cams)
+        cands = [None if t is None else (t.hands if name == "hands" else t.feet) for t in views]
+        n = np.array([0 if c is None else len(c.uv) for c in cands], np.int64)
+        K = max(int(n.max()) if C else 0, 1)
+        uv = np.full((C, K, 2), np.nan)
+        cuff_uv = np.full((C, K, 2), np.nan)
+        count = np.zeros((C, K), np.int64)
+        cuff_count = np.zeros((C, K), np.int64)
+        for v, c in enumerate(cands):
+            m = n[v]
+            if m:
+                uv[v, :m] = c.uv
+                cuff_uv[v, :m] = c.cuff_uv
+                count[v, :m] = c.count
+                cuff_count[v, :m] = c.cuff_count
+        return uv, cuff_uv, count, cuff_count, n
+
+    def _process_numba(self, views, torso, pred) -> Associated:
+        """The compiled path: the same steps as :meth:`_process_numpy` on arrays."""
+        k, ak, cfg = self._k, self._ak, self.cfg
+        C = len(self.cams)
+        flags: list[str] = []
+        out_uv, out_cnt, cuv, ccnt, present = self._outputs(views)
+        points4 = np.full((4, 3), np.nan)
+        torso_k = np.ascontiguousarray(torso, dtype=np.float64) if np.all(np.isfinite(torso)) else _NAN3
+        found = {}
+        for name, (a, b, reach, _) in _PAIRS.items():
+            uv, cuff_uv, count, cuff_count, n = cands = self._padded(views, name)
+            view, o, d, cuff_d = ak.candidate_rays(uv, cuff_uv, n, self._Ks, self._dists, self._Rs, self._centers,
+                                                   _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
+            pts, sup, nf = _NAN23, np.full((2, C), -1, np.int64), 0
+            X = k.ray_hypotheses(view, o, d, float(cfg.pair_m), _NO_PRED if pred is None else pred[[a, b]], torso_k,
+                                 float(reach * self.scale))
+            if len(X) and np.count_nonzero(n) >= 2:
+                P = ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
+                # each candidate's row in the flat rays: view by view
+                rows = (np.cumsum(n) - n)[:, None] + np.arange(uv.shape[1])
+                pts, sup, nf = k.support_points(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d, rows)
+                if name == "feet" and nf == 1:
+                    ok, pts2, sup2 = ak.shared_pair(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d,
+                                                    int(np.count_nonzero(sup[0] >= 0)))
+                    if ok:
+                        pts, sup, nf = pts2, sup2, 2
+            found[name] = (cands, o, cuff_d, pts, sup, nf)
+        # facing from the feet: foot points minus their cuffs, in 3-D
+        (_, _, _, _, n), o, cuff_d, pts, sup, nf = found["feet"]
+        if nf:
+            facing = ak.facing_from(pts, sup, nf, n, o, cuff_d, float(cfg.grounded_m * self.scale))
+            if np.all(np.isfinite(facing)):
+                self._facing = facing
+        facing_now = self._facing
+        # left / right, and the supporting candidates into the outputs
+        for name, (a, b, _, (ca, cb)) in _PAIRS.items():
+            (uv, cuff_uv, count, cuff_count, _), _, _, pts, sup, nf = found[name]
+            if nf == 0:
+                continue
+            swap, flag, self._disagree = ak.decide(
+                pts, nf, _NAN23 if pred is None else pred[[a, b]], name == "feet", facing_now, self._disagree,
+                float(cfg.track_gate_m), float(cfg.ambiguous_m), float(cfg.side_margin_m),
+                float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), int(cfg.flip_frames))
+            if flag != ak.FLAG_NONE:
+                flags.append(_FLAG_NAMES[flag] + name)
+            ak.assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, pts, sup, nf, a, b, ca, cb,
+                      bool(swap))
+        return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
 
     # -- rays and projections -------------------------------------------------------
     def _rays(self, views) -> dict[str, _Rays]:
@@ -259,10 +391,6 @@ class Associate:
         that pass within ``pair_m`` (closest points in front of both cameras), in pair
         order, then the finite predictions; minus those out of reach or under the floor."""
         n = len(r.view)
-        if self._k is not None:
-            return self._k.ray_hypotheses(r.view, r.o, r.d, float(self.cfg.pair_m), _NO_PRED if pred is None else pred,
-                                          _NAN3 if torso is None else np.ascontiguousarray(torso, dtype=np.float64),
-                                          float(reach))
         hyps = [np.zeros((0, 3))]
         if n >= 2:
             i, j = np.triu_indices(n, 1)
@@ -316,18 +444,7 @@ class Associate:
         for i, v in enumerate(views):
             P[i] = self._project(v, X)
             cuv[i, : len(cands[v].uv)] = cands[v].uv
-        if self._k is not None:
-            ncand = np.empty(V, np.int64)
-            rows = np.zeros((V, K), np.int64)
-            for i, v in enumerate(views):
-                n = len(cands[v].uv)
-                ncand[i] = n
-                rows[i, :n] = [r.row[v, k] for k in range(n)]
-            pts, sup, nf = self._k.support_points(P, cuv, ncand, X, float(self.cfg.support_px), float(self.cfg.min_sep_m),
-                                                  r.o, r.d, rows)
-            found = [(pts[j].copy(), {v: int(sup[j, i]) for i, v in enumerate(views) if sup[j, i] >= 0}) for j in range(nf)]
-        else:
-            found = self._greedy(X, _distances(P, cuv), views, r)
+        found = self._greedy(X, _distances(P, cuv), views, r)
         if shared and len(found) == 1:
             pair = self._shared_pair(X, _distances(P, cuv), views, found[0])
             if pair is not None:
@@ -443,11 +560,12 @@ class Associate:
         return np.array([f[0] / n, f[1] / n, 0.0])
 
     def _decide(self, found, pred, facing, name, flags) -> bool:
-        """True when found[0] must be the *right* one (swap the slots)."""
+        """True when found[0] must be the *right* one (swap the slots); found: the one or
+        two 3-D points (3,) m."""
         if pred is not None and np.any(np.all(np.isfinite(pred), axis=1)):
             P = np.where(np.isfinite(pred), pred, np.inf)
             if len(found) == 2:
-                X0, X1 = found[0][0], found[1][0]
+                X0, X1 = found[0], found[1]
                 keep = _d(X0, P[0]) + _d(X1, P[1])
                 swap = _d(X0, P[1]) + _d(X1, P[0])
                 if np.isfinite(min(keep, swap)):
@@ -460,7 +578,7 @@ class Associate:
                             result = lateral < 0
                     return self._standing_check(found, facing, name, flags, result)
             else:
-                X0 = found[0][0]
+                X0 = found[0]
                 d0, d1 = _d(X0, P[0]), _d(X0, P[1])
                 if min(d0, d1) < self.cfg.track_gate_m:
                     return d1 < d0
@@ -468,7 +586,7 @@ class Associate:
         if np.all(np.isfinite(facing)) and len(found) == 2:
             left = np.cross([0.0, 0.0, 1.0], facing)
             flags.append(f"init:{name}")
-            return bool((found[0][0] - found[1][0]) @ left < 0)
+            return bool((found[0] - found[1]) @ left < 0)
         if len(found) == 2:
             flags.append(f"init-unsure:{name}")
         return False
@@ -476,7 +594,7 @@ class Associate:
     def _standing_check(self, found, facing, name, flags, swap: bool) -> bool:
         if name != "feet" or not np.all(np.isfinite(facing)):
             return swap
-        L, R = (found[1][0], found[0][0]) if swap else (found[0][0], found[1][0])
+        L, R = (found[1], found[0]) if swap else (found[0], found[1])
         if max(L[2], R[2]) > self.cfg.grounded_m * self.scale:
             return swap  # judge the sides only with both feet on the floor
         left = np.cross([0.0, 0.0, 1.0], facing)
@@ -488,6 +606,15 @@ class Associate:
             flags.append("flip:feet")
             return not swap
         return swap
+
+
+def _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb) -> None:
+    """Exchange the left and right entries of a pair (blobs a, b; cuffs ca, cb)."""
+    out_uv[:, [a, b]] = out_uv[:, [b, a]]
+    out_cnt[:, [a, b]] = out_cnt[:, [b, a]]
+    cuv[:, [ca, cb]] = cuv[:, [cb, ca]]
+    ccnt[:, [ca, cb]] = ccnt[:, [cb, ca]]
+    points4[[ca, cb]] = points4[[cb, ca]]
 
 
 def _lsq_point(O: np.ndarray, D: np.ndarray) -> np.ndarray:
