@@ -211,18 +211,12 @@ class FramePipeline:
         )
         assoc = self.associate.process(views, torso.xyz[0], pred)
         flags.extend(assoc.flags)
-        # one fusion for the six blobs and the four cuff points (10 points per view); a
-        # view without blobs (None) gives no rays, as in Fuse3D.process
+        # one fusion for the six blobs and the four cuff points (10 points per view), from
+        # the association's camera-first arrays (a view without blobs, None, has NaN / 0
+        # rows there: no rays, as in Fuse3D.process)
         nb = len(BLOBS)
-        C = len(assoc.blobs)
-        uv = np.full((C, nb + assoc.cuffs_uv.shape[1], 2), np.nan)
-        weight = np.zeros(uv.shape[:2])
-        for i, bl in enumerate(assoc.blobs):
-            if bl is not None:
-                uv[i, :nb] = bl.uv
-                weight[i, :nb] = bl.reliability
-        uv[:, nb:] = assoc.cuffs_uv
-        weight[:, nb:] = reliability(assoc.cuffs_count, 2)
+        uv = np.concatenate([assoc.uv, assoc.cuffs_uv], axis=1)
+        weight = np.concatenate([assoc.reliability, reliability(assoc.cuffs_count, 2)], axis=1)
         fused = self.fuse_blobs.process_stacked(frame, t_us, uv, weight)
         b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
