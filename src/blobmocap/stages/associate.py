@@ -164,7 +164,7 @@ class Associate:
         return self
 
     def _warm_up(self) -> None:
-        """Load (or compile, the first time: ~10 s) the kernels now, not on the first
+        """Load (or compile, the first time: ~12 s) the kernels now, not on the first
         frame: one frame of two views with one hand each, with the argument types of
         :meth:`_process_numba`."""
         C = len(self.cams)
