@@ -342,3 +342,21 @@ def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
             views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, Candidates.empty(), cand))
         fast, ref = _pair(rig4)
         _assert_same(fast.process(views, TORSO, None), ref.process(views, TORSO, None))
+
+
+def test_pair_search_lets_feet_share_a_candidate_but_not_hands(rig4):
+    """Associate._shared_pair: hypotheses 0 and 1 are each seen in two views and share
+    view 1's candidate. Feet may (one behind the other, or merged): the pair explains
+    three candidates where the single point explained two. Hands may not."""
+    stage = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy"))
+    X = np.array([[0.0, 0.3, 1.0], [0.0, -0.3, 1.0], [0.5, 0.0, 1.0]])
+    inf = np.inf
+    D = np.array([  # (V, H, K) px: hypothesis h to candidate k in view v
+        [[1.0, inf], [inf, inf], [inf, inf]],
+        [[1.0, inf], [2.0, inf], [inf, inf]],  # view 1: candidate 0 supports both 0 and 1
+        [[inf, inf], [1.0, inf], [inf, 3.0]],
+    ])
+    first = (X[2], {0: 0, 2: 1})
+    pair = stage._shared_pair(X, D.copy(), [0, 1, 2], first)
+    assert pair is not None and sorted(h for _, h in pair) == [0, 1]
+    assert stage._shared_pair(X, D.copy(), [0, 1, 2], first, exclusive=True) is None

@@ -240,13 +240,14 @@ def _lsq_rows(O, Dr, sel, n):
 
 
 @_jit
-def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n):
+def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n, exclusive):
     """Associate._shared_pair and the refinement of its two points (Associate._find):
     two points that may share candidates, in place of a single point supported by
     ``first_n`` views.
 
     P (C, H, 2) px, cand_uv (C, K, 2), ncand (C,), X (H, 3) as for support_points but
-    with every camera (a view with no candidates supports nothing); o, d the flat rays.
+    with every camera (a view with no candidates supports nothing); o, d the flat rays;
+    exclusive: the two may not share a candidate (the hands).
     Returns (ok, points (2, 3) m, support (2, C) candidate index or -1): ok False when
     no pair explains more candidates, or the refined points are not ``min_sep`` apart.
     """
@@ -287,6 +288,7 @@ def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n):
             if math.sqrt((X[a, 0] - X[b, 0]) ** 2 + (X[a, 1] - X[b, 1]) ** 2 + (X[a, 2] - X[b, 2]) ** 2) < min_sep:
                 continue
             own_a = own_b = False
+            shares = False
             explained = nsup[a]
             for c in range(C):
                 sa, sb = dk[c, a] < support_px, dk[c, b] < support_px
@@ -297,7 +299,9 @@ def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n):
                 if sb and differ:
                     own_b = True
                     explained += 1
-            if not (own_a and own_b and explained > first_n):
+                if sa and sb and not differ:
+                    shares = True
+            if not (own_a and own_b and explained > first_n) or (exclusive and shares):
                 continue
             # lexicographic: explained, then supporting views, then residual, then order
             views_ab = nsup[a] + nsup[b]

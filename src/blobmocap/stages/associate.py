@@ -183,7 +183,7 @@ class Associate:
         P = self._ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
         rows = np.zeros((C, 1), np.int64)
         pts, sup, nf = self._k.support_points(P, uv, n, X, 10.0, 0.08, o, d, rows)
-        self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1)
+        self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1, False)
         self._ak.facing_from(pts, sup, nf, n, o, cuff_d, 0.15)
         self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, 0, 0.35, 0.06, 0.06, 0.15, 0.1, 15)
         B = len(BLOB_INDEX)
@@ -238,7 +238,7 @@ class Associate:
         for name, (a, b, reach, (ca, cb)) in _PAIRS.items():
             r = rays[name]
             found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]],
-                               shared=name == "feet")
+                               shared=name == "feet")  # hands: two points of their own (see _shared_pair)
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
@@ -306,9 +306,9 @@ class Associate:
                 # each candidate's row in the flat rays: view by view
                 rows = (np.cumsum(n) - n)[:, None] + np.arange(uv.shape[1])
                 pts, sup, nf = k.support_points(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d, rows)
-                if name == "feet" and nf == 1:
+                if nf == 1:  # feet may share candidates, hands not (see _shared_pair)
                     ok, pts2, sup2 = ak.shared_pair(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d,
-                                                    int(np.count_nonzero(sup[0] >= 0)))
+                                                    int(np.count_nonzero(sup[0] >= 0)), name != "feet")
                     if ok:
                         pts, sup, nf = pts2, sup2, 2
             found[name] = (cands, o, cuff_d, pts, sup, nf)
@@ -438,8 +438,8 @@ class Associate:
         if nearer than ``support_px`` and not used by the first point. The hypothesis with
         most supporting views wins, then the least summed distance, then the first.
         When that leaves a single point and a candidate unexplained, :meth:`_shared_pair`
-        looks for two points that may share candidates (feet merged, or one behind the
-        other).
+        looks for two points that explain more: feet that may share candidates (merged,
+        or one behind the other), hands each with candidates of their own.
         """
         X = self._hypotheses(r, torso, reach, pred)
         H = len(X)
@@ -456,8 +456,8 @@ class Associate:
             P[i] = self._project(v, X)
             cuv[i, : len(cands[v].uv)] = cands[v].uv
         found = self._greedy(X, _distances(P, cuv), views, r)
-        if shared and len(found) == 1:
-            pair = self._shared_pair(X, _distances(P, cuv), views, found[0])
+        if len(found) == 1:
+            pair = self._shared_pair(X, _distances(P, cuv), views, found[0], exclusive=not shared)
             if pair is not None:
                 pts = [self._refine(support, r) for support, _ in pair]
                 if np.linalg.norm(pts[0] - pts[1]) >= self.cfg.min_sep_m:  # NaN: no point
@@ -492,7 +492,7 @@ class Associate:
                     D[i, :, support[v]] = np.inf  # used by this point
         return found
 
-    def _shared_pair(self, X, D, views, first) -> list[tuple[dict[int, int], int]] | None:
+    def _shared_pair(self, X, D, views, first, exclusive: bool = False) -> list[tuple[dict[int, int], int]] | None:
         """Two points that may share candidates, in place of a single point ``first``
         that leaves a candidate unexplained; None when no pair explains more.
 
@@ -509,6 +509,12 @@ class Associate:
         distinct candidates wins, then the most supporting views, then the least summed
         distance, then the first; it must explain more candidates than ``first`` does.
         D: (V, H, K) px as in :meth:`_greedy`, unmodified.
+
+        exclusive: the two may not share a candidate (the hands). Hands seldom hide each
+        other, but a hand next to the head is lost in the head's region in some views;
+        the greedy winner can then be a point between the two hands, supported by the left
+        hand in one view and the right one in another, which takes their candidates and
+        loses a hand (Bandai wave-both-hands). Two points of their own explain more.
         """
         V, H, K = D.shape
         k = D.argmin(axis=2)  # (V, H)
@@ -526,6 +532,8 @@ class Associate:
         own_b = (sup[:, b] & differ).any(axis=0)
         explained = nsup[a] + (sup[:, b] & differ).sum(axis=0)
         ok = apart & own_a & own_b & (explained > len(first[1]))
+        if exclusive:
+            ok &= ~(sup[:, a] & sup[:, b] & ~differ).any(axis=0)
         if not ok.any():
             return None
         # lexicographic: explained, then supporting views, then residual, then order
