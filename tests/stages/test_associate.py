@@ -344,6 +344,32 @@ def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
         _assert_same(fast.process(views, TORSO, None), ref.process(views, TORSO, None))
 
 
+def test_kernel_agrees_with_numpy_on_hands_lost_in_some_views(rig4):
+    """The hands' pair search (exclusive: candidates of their own): each hand is seen
+    alone in some views (the other lost in the head's region there), both in one view,
+    and a point between them in another, at several separations and positions."""
+    rng = np.random.default_rng(11)
+    paired = 0
+    for _ in range(20):
+        lh = np.array([0.05, 0.20, 1.65]) + rng.normal(size=3) * [0.05, 0.03, 0.03]
+        rh = lh + np.array([0.0, -0.40, 0.0]) * rng.uniform(0.5, 1.2)
+        seen_by = {0: [lh], 1: [rh], 2: [lh], 3: [lh, rh]}
+        views = []
+        for v, cam in enumerate(rig4):
+            blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
+                            np.zeros(len(BLOBS)))
+            pts = np.array(seen_by[v])
+            n = len(pts)
+            cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.03, 0.0, -0.06]),
+                              np.full(n, 12, np.int64), np.full(n, -1, np.int64))
+            views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, cand, Candidates.empty()))
+        fast, ref = _pair(rig4)
+        a = fast.process(views, TORSO, None)
+        _assert_same(a, ref.process(views, TORSO, None))
+        paired += int(np.isfinite(a.points[[0, 1]]).all())
+    assert paired > 0  # both hands were found in some scenes
+
+
 def test_pair_search_lets_feet_share_a_candidate_but_not_hands(rig4):
     """Associate._shared_pair: hypotheses 0 and 1 are each seen in two views and share
     view 1's candidate. Feet may (one behind the other, or merged): the pair explains

@@ -276,7 +276,6 @@ def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n, exclus
                 r = dk[c, h] if c == 0 else r + dk[c, h]
         resid[h] = r
     # every pair (a, b), a before b, of hypotheses with two supporting views
-    best_j = -1
     best_expl, best_views, best_res = -1, -1, np.inf
     best_a = best_b = -1
     for a in range(H):
@@ -309,8 +308,7 @@ def shared_pair(P, cand_uv, ncand, X, support_px, min_sep, o, d, first_n, exclus
             if (explained > best_expl or (explained == best_expl and views_ab > best_views)
                     or (explained == best_expl and views_ab == best_views and res < best_res)):
                 best_expl, best_views, best_res, best_a, best_b = explained, views_ab, res, a, b
-                best_j = 0
-    if best_j < 0:
+    if best_a < 0:  # no pair
         return False, points, support
     rows = np.empty(C, np.int64)
     offset = np.zeros(C + 1, np.int64)

@@ -764,7 +764,7 @@ def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
     unopened mask is used (Track2D's rule). An empty element (len 0): no opening.
 
     Each element row is a run of columns, so a row's test is one prefix-sum lookup:
-    about 2 x 7 lookups a pixel for the 7 px ellipse instead of 2 x 37 pixel reads."""
+    about 2 x 7 lookups a pixel for the 7 px ellipse instead of 2 x 33 pixel reads."""
     ne = open_lo.shape[0]
     if ne == 0:
         return low_res_mean(cls, rx0, ry0, rx1, ry1, klass)
@@ -1285,7 +1285,7 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
             _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comps[p_class[p]], comp_ox[p_class[p]], comp_oy[p_class[p]],
                        p_kind, p_label, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
                        ids[I_SHIRT] if p_class[p] == 0 else ids[I_TROUSERS], span_lo, span_hi, x0, y0,
-                       p_uv, p_count, params[P_CUFF_SIDE])
+                       p_uv, params[P_CUFF_SIDE])
             if p_cuff[p, 0] > 0:
                 cuffs_uv[k, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
                 cuffs_uv[k, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
@@ -1533,7 +1533,7 @@ def _heuristic_labels(blob_ids, claimed, free, r_cx, r_cy, rect, ids):
 
 @_helper
 def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, p_count, min_side):
+               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side):
     """Track2D._cuff of part p into p_cuff[p] (count, u, v internal px), once; min_side:
     Track2DConfig.cuff_min_side."""
     if p_cuff[p, 0] >= 0:
@@ -1593,7 +1593,7 @@ def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h,
         cnt[q] = p_count[p]
         lab[q] = p_blob[p]
         _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, p_count, min_side)
+                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side)
         if p_cuff[p, 0] > 0:
             cuv[q, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
             cuv[q, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
@@ -1679,10 +1679,10 @@ def support_points(P, cand_uv, ncand, X, support_px, min_sep, o, d, rows):
     """Associate._find after the projections: up to two points with their supporting
     candidates.
 
-    P : (V, H, 2) px projections of the H hypotheses X (H, 3) into the V views that have
-    candidates (NaN: behind the camera); cand_uv : (V, K, 2) px those views' candidates
-    (ncand (V,) of them each); o, d : the rays, rows (V, K) int64 each candidate's row in
-    them. Returns (points (2, 3) m, support (2, V) int64 candidate index or -1, count).
+    P : (V, H, 2) px projections of the H hypotheses X (H, 3) into V views (NaN: behind
+    the camera; Associate passes every camera, and a view with ncand 0 supports nothing);
+    cand_uv : (V, K, 2) px those views' candidates (ncand (V,) of them each); o, d : the
+    rays, rows (V, K) int64 each candidate's row in them. Returns (points (2, 3) m, support (2, V) int64 candidate index or -1, count).
     """
     V, H = P.shape[0], P.shape[1]
     K = cand_uv.shape[1]

@@ -13,7 +13,10 @@ candidates: sock regions); the labels are decided once, in 3-D:
 2. Support: a hypothesis is supported in a view by that view's candidate nearest to
    its projection, if nearer than ``support_px``. The hypothesis with most supporting
    views (then least residual) wins, is refined on its supporters, and removes them;
-   then the second one (at least ``min_sep_m`` away). Predicted positions of the
+   then the second one (at least ``min_sep_m`` away). When that leaves one point and
+   candidates unexplained, a pair is looked for that explains more: feet may share
+   candidates (merged, or one behind the other), hands need candidates of their own
+   (``_shared_pair``). Predicted positions of the
    previous frame also enter as hypotheses, so a hand seen well stays tracked.
 3. Left/right: while tracked, the pairing with the smaller distance to the predicted
    positions; at initialisation, from the facing: the subject faces where the feet
@@ -53,7 +56,9 @@ _NAN3 = np.full(3, np.nan)
 _NO_PRED = np.zeros((0, 3))
 _LIMBS = [LH, RH, LF, RF]
 _NAN23 = np.full((2, 3), np.nan)
-#: _associate_kernels.decide's flag codes → Associate's flags (+ the pair's name)
+#: _associate_kernels.decide's flag codes (FLAG_INIT, FLAG_INIT_UNSURE, FLAG_FLIP there;
+#: repeated by value: that module needs numba, this one must import without it) →
+#: Associate's flags (+ the pair's name); open() checks they agree when the kernels load.
 _FLAG_NAMES = {1: "init:", 2: "init-unsure:", 3: "flip:"}
 
 
@@ -142,6 +147,9 @@ class Associate:
                 from blobmocap.stages import _associate_kernels, _kernels  # noqa: PLC0415
 
                 self._k, self._ak = _kernels, _associate_kernels
+                ak = _associate_kernels
+                if _FLAG_NAMES != {ak.FLAG_INIT: "init:", ak.FLAG_INIT_UNSURE: "init-unsure:", ak.FLAG_FLIP: "flip:"}:
+                    raise RuntimeError("Associate: _FLAG_NAMES and _associate_kernels.FLAG_* disagree")
             except ImportError:  # as Track2D: the numpy path
                 self._k = self._ak = None
         self.scale = height_m / 1.70
@@ -238,7 +246,7 @@ class Associate:
         for name, (a, b, reach, (ca, cb)) in _PAIRS.items():
             r = rays[name]
             found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]],
-                               shared=name == "feet")  # hands: two points of their own (see _shared_pair)
+                               exclusive=name == "hands")  # hands: two points of their own (see _shared_pair)
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
@@ -431,7 +439,7 @@ class Associate:
             ok &= ~(np.sqrt(((X - torso) ** 2).sum(axis=1)) > reach)
         return X[ok]
 
-    def _find(self, r: _Rays, torso, reach, pred, shared: bool = False) -> list[tuple[np.ndarray, dict[int, int]]]:
+    def _find(self, r: _Rays, torso, reach, pred, exclusive: bool = False) -> list[tuple[np.ndarray, dict[int, int]]]:
         """Up to two 3-D points with their supporting candidates {view: index}.
 
         Support of a hypothesis in a view: that view's candidate nearest to its projection,
@@ -457,7 +465,7 @@ class Associate:
             cuv[i, : len(cands[v].uv)] = cands[v].uv
         found = self._greedy(X, _distances(P, cuv), views, r)
         if len(found) == 1:
-            pair = self._shared_pair(X, _distances(P, cuv), views, found[0], exclusive=not shared)
+            pair = self._shared_pair(X, _distances(P, cuv), views, found[0], exclusive=exclusive)
             if pair is not None:
                 pts = [self._refine(support, r) for support, _ in pair]
                 if np.linalg.norm(pts[0] - pts[1]) >= self.cfg.min_sep_m:  # NaN: no point

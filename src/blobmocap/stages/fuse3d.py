@@ -28,8 +28,9 @@ Our choices beyond the seed, each marked **[our choice]** where it is made:
   from the blob's last fused position.
 
 Two implementations (``Fuse3DConfig.kernel``): ``"numba"`` (default) runs the selection
-and eq. 4 of a frame in one compiled call (stages/_fuse_kernels.py: the default
-"consensus" selection with "eq4" and no pixel test; other settings use the numpy path);
+and the integration of a frame in one compiled call (stages/_fuse_kernels.py: the default
+"consensus" selection, "eq4" or "lsq", without the pixel test; other settings use the
+numpy path);
 ``"numpy"`` is the reference, which tests/stages/test_fuse3d.py checks it against (same
 views and held flags, xyz within 1e-9 m). Both undistort with OpenCV.
 
@@ -86,8 +87,8 @@ class Fuse3DConfig:
         flagged in ``Fuse3D.last_jump`` and counted, but kept. None disables it.
     selection : "consensus" (default), "fallback" or "seed": how views are selected, see the
         module docstring **[our choice]**; "seed" follows §4.1 literally.
-    kernel : "numba" (default): "consensus" + "eq4" without the pixel test run in one
-        compiled call (stages/_fuse_kernels.py), other settings in numpy; "numpy": always
+    kernel : "numba" (default): "consensus" with "eq4" or "lsq", without the pixel test,
+        runs in one compiled call (stages/_fuse_kernels.py), other settings in numpy; "numpy": always
         the numpy path (the reference; the same results).
     """
 

@@ -232,12 +232,15 @@ class _NumpyPixels:
         if n == 0:
             return 0, 0.0, 0.0, 0.0
         mu, mv = cv2.mean(self.tr._grid[wy0:wy1, wx0:wx1], mask=ring)[:2]
-        ys, xs = np.nonzero(ring)
-        dx, dy = xs + (wx0 - centre[0]), ys + (wy0 - centre[1])
-        d = np.hypot(dx, dy)
+        ys, xs = np.nonzero(ring)  # row-major, the kernel's order
+        dx, dy = (wx0 + xs) - centre[0], (wy0 + ys) - centre[1]
+        d = np.sqrt(dx * dx + dy * dy)
         away = d > 0
-        side = math.hypot(float((dx[away] / d[away]).sum()), float((dy[away] / d[away]).sum())) / n
-        return n, mu, mv, side
+        # running sums in pixel order and the same roundings as stages/_kernels.ring_mean,
+        # so that both paths compare the same number with cuff_min_side
+        ux = float(np.cumsum(dx[away] / d[away])[-1]) if away.any() else 0.0
+        uy = float(np.cumsum(dy[away] / d[away])[-1]) if away.any() else 0.0
+        return n, mu, mv, math.sqrt(ux * ux + uy * uy) * (1.0 / n)
 
 
 class Track2D:
@@ -252,10 +255,10 @@ class Track2D:
     in the rectangle, and each region only inside its bounding box.
 
     Two implementations of the same decisions (Track2DConfig.kernel): "numba", the
-    default, runs a frame in one compiled call (stages/_kernels.track_frame: about 0.3 ms
-    a 640x480 view on one core, the frame read from memory); "numpy" is the reference
-    (numpy, OpenCV and Python bookkeeping: about 1.3 ms). Their outputs are equal, bit
-    for bit (tests/stages/test_track2d.py). The kernels are compiled once and cached;
+    default, runs a frame in one compiled call (stages/_kernels.track_frame: about 0.4 ms
+    a 640x480 view on one core, the frame read from memory; bench/process_speed.py);
+    "numpy" is the reference (numpy, OpenCV and Python bookkeeping: about 1.7 ms). Their
+    outputs are equal, bit for bit (tests/stages/test_track2d.py). The kernels are compiled once and cached;
     ``open`` loads them (about 0.5 s for the first tracker of a process, see
     stages/_kernels.py for the first compilation).
     """
