@@ -386,3 +386,28 @@ def test_pair_search_lets_feet_share_a_candidate_but_not_hands(rig4):
     pair = stage._shared_pair(X, D.copy(), [0, 1, 2], first)
     assert pair is not None and sorted(h for _, h in pair) == [0, 1]
     assert stage._shared_pair(X, D.copy(), [0, 1, 2], first, exclusive=True) is None
+
+
+def test_a_lost_hand_next_to_the_other_is_reported_merged_with_it():
+    """merge_lost_hand: a hand with no rays held within 20 cm of the seen one is put at
+    the seen hand (hands clasped: one skin region); farther, or a foot, it stays held."""
+    from blobmocap.stages.associate import merge_lost_hand
+    from blobmocap.types import Blobs3D
+
+    xyz = np.zeros((len(BLOBS), 3))
+    xyz[LH], xyz[RH] = [0.10, 0.05, 1.00], [0.10, -0.08, 1.02]  # 13 cm apart
+    xyz[LF], xyz[RF] = [0.0, 0.10, 0.05], [0.0, -0.02, 0.05]
+    views = np.array([4, 4, 3, 0, 3, 0])  # right hand and right foot lost
+    b3 = Blobs3D(7, 0, xyz, views, views == 0)
+    out, flags = merge_lost_hand(b3)
+    assert flags == ("merged3d:right_hand",)
+    np.testing.assert_array_equal(out.xyz[RH], xyz[LH])
+    np.testing.assert_array_equal(out.xyz[RF], xyz[RF])  # the foot keeps its hold
+    np.testing.assert_array_equal(out.views, views)  # no ray made it
+    assert out.held[RH] and np.array_equal(b3.xyz, xyz)  # the input is not modified
+    far = xyz.copy()
+    far[RH] = [0.10, -0.30, 1.02]
+    same, flags = merge_lost_hand(Blobs3D(7, 0, far, views, views == 0))
+    assert flags == () and same.xyz is far
+    seen = Blobs3D(7, 0, xyz, np.array([4, 4, 3, 2, 3, 0]), np.zeros(6, bool))
+    assert merge_lost_hand(seen)[1] == ()

@@ -144,6 +144,7 @@ class FramePipeline:
         self.rig = rig
         tcfg = Track2DConfig(internal_width=internal_width, kernel=kernel)
         self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
+        self.height_m = height_m
         self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=kernel))
         self.fuse_labels = Fuse3D().open(list(rig), Fuse3DConfig(kernel=kernel))  # the torso, as each view labels it
         # the six blobs and the four cuff points, each the least-squares point of its rays
@@ -199,6 +200,7 @@ class FramePipeline:
     def perceive(self, frame: int, t_us: int, images: list) -> "Perceived":
         """Everything before the IK: 2-D tracking, association, 3-D fusion."""
         from blobmocap.geometry.rays import reliability  # noqa: PLC0415
+        from blobmocap.stages.associate import merge_lost_hand  # noqa: PLC0415
 
         pred = self._prediction()
         priors = self._priors(pred)
@@ -220,7 +222,9 @@ class FramePipeline:
         fused = self.fuse_blobs.process_stacked(frame, t_us, uv, weight)
         b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
-        self.prev2, self.prev = self.prev, b3
+        self.prev2, self.prev = self.prev, b3  # the predictions follow the fusion's own state
+        b3, merged = merge_lost_hand(b3, self.height_m)  # the outputs: a hand held inside the other
+        flags.extend(merged)
         mask = self.fuse_blobs.last_mask[:nb]  # bit c: camera c's ray was used
         return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask)
 

@@ -40,7 +40,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from blobmocap.conventions import BLOB_INDEX
+from blobmocap.conventions import BLOB_INDEX, BLOBS
 from blobmocap.geometry.camera import Camera
 from blobmocap.geometry.rays import _PARALLEL_SIN2, reliability
 from blobmocap.stages.track2d import Candidates, Tracked2D
@@ -637,6 +637,34 @@ class Associate:
             flags.append("flip:feet")
             return not swap
         return swap
+
+
+#: A lost hand whose last position is this near the other, seen, hand (m, 1.70 m subject)
+#: is taken to be merged with it (:func:`merge_lost_hand`).
+MERGED_HANDS_M = 0.20
+
+
+def merge_lost_hand(blobs: Blobs3D, height_m: float = 1.70, merge_m: float = MERGED_HANDS_M) -> tuple[Blobs3D, tuple[str, ...]]:
+    """Hands held together (clasped, one in the other, both on the chest) are one skin
+    region in every view: the association finds one point, the other hand gets no rays
+    and Fuse3D holds it where it was last seen apart. When that held position is within
+    ``merge_m`` of the seen hand, the lost hand is reported at the seen hand's position
+    instead (still ``views`` 0 and ``held``: no ray made it), with the flag
+    ``merged3d:<hand>``. The feet are left alone: a lost foot next to the other is more
+    often one planted behind the other (its hold is right) than one inside it.
+
+    Pure: returns a new Blobs3D (or ``blobs`` itself when nothing changes) and the flags.
+    The tracking state (Fuse3D's hold, the predictions) is not affected.
+    """
+    xyz = blobs.xyz
+    limit = merge_m * height_m / 1.70
+    for lost, seen in ((LH, RH), (RH, LH)):
+        if blobs.views[lost] == 0 and blobs.views[seen] > 0 and np.all(np.isfinite(xyz[lost])):
+            if float(np.linalg.norm(xyz[lost] - xyz[seen])) < limit:
+                out = xyz.copy()
+                out[lost] = xyz[seen]
+                return Blobs3D(blobs.frame, blobs.t_us, out, blobs.views, blobs.held), (f"merged3d:{BLOBS[lost]}",)
+    return blobs, ()
 
 
 def _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb) -> None:
