@@ -4,7 +4,9 @@ Per frame, at the seed's internal resolution (320x240 by default):
 
 1. background subtraction and the foreground's bounding rectangle;
 2. a low-resolution pass (every 2nd pixel) of colour identification in the rectangle:
-   the torso (shirt) centroid and a rough body region;
+   the torso (shirt) centroid and a rough body region. **[our choice]** The centroid is
+   taken after a binary opening wider than a sleeve and narrower than the trunk
+   (``trunk_open_px``), so raised or outstretched arms do not pull it;
 3. full internal resolution: skin and sock pixels in the rectangle are grouped into the
    head / hand / foot blobs. Connected regions are matched to the blobs' predicted
    positions (the previous centroids, or a prediction handed in by the runtime, e.g.
@@ -25,7 +27,9 @@ the heuristics on the next frame it is seen.
 Besides the six blobs, the stage reports *cuff points*: the centroid of the sleeve
 (shirt) pixels next to each hand and of the trouser pixels next to each foot. They lie
 close to the wrists and ankles and are fused in 3-D like blobs (issue 3: use what the
-images show beyond the six centroids).
+images show beyond the six centroids). **[our choice]** A cuff ring that wraps round
+more than half of its part (``cuff_min_side``) is dropped: that is a hand in front of the
+shirt or a foot before the other trouser leg, not the sleeve or the hem.
 """
 
 from __future__ import annotations
