@@ -73,6 +73,7 @@ from blobmocap.body.model import (
     SWIVEL_REF_FALLBACK,
     SWIVEL_SIGN,
     BodyDims,
+    rotation_matrix,
 )
 from blobmocap.conventions import BLOB_INDEX, JOINT_INDEX, JOINTS, LIMBS
 
@@ -584,7 +585,7 @@ def pose_joints(dofs: np.ndarray, dims: BodyDims) -> np.ndarray:
     body[..., _LIMB_JOINTS[1], :] = mid
     body[..., _LIMB_JOINTS[2], :] = end
     body[..., _LIMB_JOINTS[3], :] = tip
-    rot = _rotation_matrix(dofs[..., 3:6])
+    rot = rotation_matrix(dofs[..., 3:6])
     return body @ np.swapaxes(rot, -1, -2) + dofs[..., None, 0:3]
 
 
@@ -978,21 +979,6 @@ def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
         return np.array([2.0 * x, 2.0 * y, 2.0 * z])  # first order near the identity
     angle = 2.0 * math.atan2(s, w)
     return np.array([x, y, z]) * (angle / s)
-
-
-def _rotation_matrix(v: np.ndarray) -> np.ndarray:
-    """Rodrigues, vectorised: (..., 3) rad → (..., 3, 3) (as ``model.rotation_matrix``)."""
-    theta2 = _dot(v, v)
-    theta = np.sqrt(theta2)
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    k = np.zeros(v.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2] = -v[..., 2], v[..., 1]
-    k[..., 1, 0], k[..., 1, 2] = v[..., 2], -v[..., 0]
-    k[..., 2, 0], k[..., 2, 1] = -v[..., 1], v[..., 0]
-    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
 
 
 def body_frame_from_joints(joints: np.ndarray) -> np.ndarray:
