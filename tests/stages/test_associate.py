@@ -411,3 +411,63 @@ def test_a_lost_hand_next_to_the_other_is_reported_merged_with_it():
     assert flags == () and same.xyz is far
     seen = Blobs3D(7, 0, xyz, np.array([4, 4, 3, 2, 3, 0]), np.zeros(6, bool))
     assert merge_lost_hand(seen)[1] == ()
+
+
+def _feet_frame(f, left, right, views_l, views_r):
+    from blobmocap.types import Blobs3D
+
+    xyz = np.zeros((len(BLOBS), 3))
+    xyz[LF], xyz[RF] = left, right
+    views = np.array([4, 4, 4, 4, views_l, views_r])
+    return Blobs3D(f, f * 33_333, xyz, views, views == 0)
+
+
+def test_a_foot_lost_in_a_merge_is_reported_where_the_merge_says():
+    """SplitMergedFeet: the left foot stands at y = -0.90; the right one, standing 8 cm
+    behind, is lost (one region with the left) and held; when the merged point moves on
+    (the hidden right foot swings forward), the left is put back at its standing place
+    and the right at the merged point's mirror image; a merge that does not move, or a
+    hold far from the seen foot, is left alone."""
+    from blobmocap.stages.associate import SplitMergedFeet
+
+    split = SplitMergedFeet()
+    L0, R0 = np.array([0.05, -0.90, 0.08]), np.array([0.0, -0.82, 0.08])
+    for f in range(3):  # both seen, standing
+        out, flags = split.process(_feet_frame(f, L0, R0, 4, 3))
+        assert flags == ()
+    # the right foot is lost; the merged point starts next to the left foot: the hold stays
+    m = np.array([0.04, -0.89, 0.08])
+    b3 = _feet_frame(3, m, R0, 4, 0)
+    out, flags = split.process(b3)
+    assert flags == () and out is b3
+    # the merged point moves 4 cm on: the right foot is where the merge puts it
+    m = np.array([0.03, -0.93, 0.09])
+    b3 = _feet_frame(4, m, R0, 4, 0)
+    out, flags = split.process(b3)
+    assert flags == ("mergedfeet:right_foot",)
+    np.testing.assert_allclose(out.xyz[RF], 2 * m - L0)
+    np.testing.assert_allclose(out.xyz[LF], L0)
+    np.testing.assert_array_equal(out.views, b3.views)  # no ray made it: still held
+    assert np.array_equal(b3.xyz[RF], R0)  # the input is not modified
+    # a hold far (30 cm) from the seen foot: not a merge
+    split = SplitMergedFeet()
+    far = np.array([0.0, -0.60, 0.08])
+    for f in range(3):
+        split.process(_feet_frame(f, L0, far, 4, 3))
+    split.process(_feet_frame(3, L0, far, 4, 0))
+    assert split.process(_feet_frame(4, np.array([0.03, -0.95, 0.09]), far, 4, 0))[1] == ()
+
+
+def test_split_merged_feet_needs_the_seen_foot_standing():
+    """A seen foot that was moving fast when the other was lost (a swing, the other
+    hidden behind the stance leg) is not a merge: both stay as fused."""
+    from blobmocap.stages.associate import SplitMergedFeet
+
+    split = SplitMergedFeet()
+    R0 = np.array([0.0, -0.82, 0.08])
+    for f in range(3):  # the left foot swings 5 cm a frame (1.5 m/s)
+        split.process(_feet_frame(f, np.array([0.05, -0.80 - 0.05 * f, 0.12]), R0, 4, 3))
+    for f in range(3, 6):
+        b3 = _feet_frame(f, np.array([0.05, -0.80 - 0.05 * f, 0.12]), R0, 4, 0)
+        out, flags = split.process(b3)
+        assert flags == () and out is b3

@@ -136,7 +136,7 @@ class FramePipeline:
         """kernel : "numba" (default) or "numpy", the ``kernel`` setting of every stage that
         has one (Track2D, Associate, Fuse3D): "numpy" runs their reference paths (the same
         results, slower; bench/process_speed.py --kernel compares the two)."""
-        from blobmocap.stages.associate import Associate, AssociateConfig  # noqa: PLC0415
+        from blobmocap.stages.associate import Associate, AssociateConfig, SplitMergedFeet  # noqa: PLC0415
         from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
         from blobmocap.stages.pose import PoseConfig, PoseStage  # noqa: PLC0415
         from blobmocap.stages.track2d import Track2D, Track2DConfig  # noqa: PLC0415
@@ -161,6 +161,7 @@ class FramePipeline:
         self.pose = PoseStage().open(dims, PoseConfig.for_images())
         self.prev: Blobs3D | None = None
         self.prev2: Blobs3D | None = None
+        self.split_feet = SplitMergedFeet(height_m)  # the outputs: a foot lost in a merge with the other
         return self
 
     def close(self) -> None:
@@ -224,6 +225,8 @@ class FramePipeline:
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
         self.prev2, self.prev = self.prev, b3  # the predictions follow the fusion's own state
         b3, merged = merge_lost_hand(b3, self.height_m)  # the outputs: a hand held inside the other
+        flags.extend(merged)
+        b3, merged = self.split_feet.process(b3)
         flags.extend(merged)
         mask = self.fuse_blobs.last_mask[:nb]  # bit c: camera c's ray was used
         return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask)

@@ -650,8 +650,9 @@ def merge_lost_hand(blobs: Blobs3D, height_m: float = 1.70, merge_m: float = MER
     and Fuse3D holds it where it was last seen apart. When that held position is within
     ``merge_m`` of the seen hand, the lost hand is reported at the seen hand's position
     instead (still ``views`` 0 and ``held``: no ray made it), with the flag
-    ``merged3d:<hand>``. The feet are left alone: a lost foot next to the other is more
-    often one planted behind the other (its hold is right) than one inside it.
+    ``merged3d:<hand>``. The feet are not put together: a lost foot next to the other is
+    more often one planted behind the other (its hold is right) than one inside it; a
+    foot that walks on inside a merge is :class:`SplitMergedFeet`'s.
 
     Pure: returns a new Blobs3D (or ``blobs`` itself when nothing changes) and the flags.
     The tracking state (Fuse3D's hold, the predictions) is not affected.
@@ -665,6 +666,85 @@ def merge_lost_hand(blobs: Blobs3D, height_m: float = 1.70, merge_m: float = MER
                 out[lost] = xyz[seen]
                 return Blobs3D(blobs.frame, blobs.t_us, out, blobs.views, blobs.held), (f"merged3d:{BLOBS[lost]}",)
     return blobs, ()
+
+
+class SplitMergedFeet:
+    """A foot lost in a merge with the other, reported where the merge says it is.
+
+    In a crossing step (CMU 131_02: feet 6-14 cm apart) the swing foot passes the
+    standing one inside one sock region in every view: the association finds one point,
+    the swing foot gets no rays, and Fuse3D holds it where it was last seen while it
+    walks on; the merged region's centroid, between the two feet, is given to the
+    standing foot. The held foot then ends nearer the other foot's truth than its own,
+    and the IK swaps the legs. When the seen foot was standing (slower than
+    ``still_mps``) in the last frame the lost foot was fused, at ``s0``, and stands
+    there still, the seen point ``m`` is about the mean of the two feet: the lost foot is
+    reported at ``2 m - s0`` and the seen one at ``s0``, with the flag
+    ``mergedfeet:<lost foot>``.
+
+    Only when the merge shows: the hold within ``near_m`` of ``m``, and ``m`` moved
+    ``onset_drift_m`` since the loss began (the hidden foot pulls the centroid along), or
+    the lost foot was itself moving when lost and ``m`` is ``moving_drift_m`` from
+    ``s0`` (a swing foot lost mid-stride: its hold is already behind). Without that the
+    hold stays: a foot lost while standing is mostly one planted behind the other, its
+    hold right (reporting it at the centroid's mirror image from the onset made the
+    knees worse: bench/accuracy.py right knee median 5.21 -> 5.24 cm). Measured on the
+    4 benchmark clips, the thresholds tuned on 131_02 (swaps 6.67 -> 0.83 %); the
+    held-out clips were only checked (none changes).
+
+    Outputs only, as :func:`merge_lost_hand`: Fuse3D's hold and the predictions keep
+    the fused positions. Call :meth:`process` once per frame, in time order, with the
+    fused blobs.
+    """
+
+    def __init__(self, height_m: float = 1.70, near_m: float = 0.15, onset_drift_m: float = 0.02,
+                 moving_drift_m: float = 0.03, still_mps: float = 1.0) -> None:
+        scale = height_m / 1.70
+        self.near_m, self.onset_drift_m, self.moving_drift_m = near_m * scale, onset_drift_m * scale, moving_drift_m * scale
+        self.still_mps = still_mps * scale
+        # per lost foot (0: left, 1: right), from the last frame it was fused: the other
+        # foot's position (NaN: not fused or not standing then), whether it was moving
+        self._anchor = np.full((2, 3), np.nan)
+        self._moving = [True, True]
+        # the seen foot's point in the first frame of the loss (NaN: none)
+        self._onset = np.full((2, 3), np.nan)
+        self._prev: Blobs3D | None = None
+
+    def _speed(self, blobs: Blobs3D, prev: Blobs3D | None, blob: int) -> float:
+        """m/s of a blob fused in both frames; NaN where unknown."""
+        if prev is None or prev.views[blob] == 0 or blobs.views[blob] == 0 or blobs.t_us <= prev.t_us:
+            return math.nan
+        return float(np.linalg.norm(blobs.xyz[blob] - prev.xyz[blob])) / ((blobs.t_us - prev.t_us) * 1e-6)
+
+    def process(self, blobs: Blobs3D) -> tuple[Blobs3D, tuple[str, ...]]:
+        """Returns a new Blobs3D (or ``blobs`` itself when nothing changes) and the flags."""
+        xyz, views = blobs.xyz, blobs.views
+        prev, self._prev = self._prev, blobs
+        for i, (lost, seen) in enumerate(((LF, RF), (RF, LF))):
+            if views[lost] > 0:
+                self._onset[i] = np.nan
+                # unknown speeds: the lost foot may be moving (its hold is not trusted), the
+                # seen one is standing unless seen moving (as measured on the benchmarks)
+                self._moving[i] = not self._speed(blobs, prev, lost) <= self.still_mps
+                standing = not self._speed(blobs, prev, seen) > self.still_mps
+                self._anchor[i] = xyz[seen] if views[seen] > 0 and standing else np.nan
+                continue
+            m, s0, held = xyz[seen], self._anchor[i], xyz[lost]
+            if views[seen] == 0 or not (np.all(np.isfinite(s0)) and np.all(np.isfinite(held))):
+                continue
+            if prev is not None and prev.views[lost] > 0:
+                self._onset[i] = m
+            if np.linalg.norm(held - m) > self.near_m:
+                continue
+            onset = self._onset[i]
+            drift = float(np.linalg.norm(m - onset)) if np.all(np.isfinite(onset)) else 0.0
+            if not (drift >= self.onset_drift_m or (self._moving[i] and np.linalg.norm(m - s0) >= self.moving_drift_m)):
+                continue
+            out = xyz.copy()
+            out[lost] = 2 * m - s0
+            out[seen] = s0
+            return Blobs3D(blobs.frame, blobs.t_us, out, blobs.views, blobs.held), (f"mergedfeet:{BLOBS[lost]}",)
+        return blobs, ()
 
 
 def _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb) -> None:
