@@ -28,38 +28,32 @@ contract ``a * b + c`` without ``fastmath``), i.e. ~1e-16 m; the tests check tha
 two paths make the same decisions with positions within 1e-9 m.
 
 Compilation: compiled on first use and cached in __pycache__ next to this file
-(``cache=True``; see ``_jit`` for a read-only install); Associate.open calls them once
+(``cache=True``; see ``stages._numba.jit`` for a read-only install); Associate.open calls them once
 on a tiny input.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 
-import numba
 import numpy as np
 
-#: As stages/_fuse_kernels.py: no GIL, numpy's error model (0 / 0 is NaN, no
-#: ZeroDivisionError checks).
-_OPTIONS = {"nogil": True, "error_model": "numpy"}
+from blobmocap.stages._numba import helper as _helper
+from blobmocap.stages._numba import jit as _jit
 
 
-def _jit(func):
-    """``numba.njit(cache=True, ...)``, or without the cache where no cache folder is
-    writable (numba raises RuntimeError at decoration then; the kernel still works,
-    compiled once per process)."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", numba.NumbaWarning)
-            return numba.njit(cache=True, **_OPTIONS)(func)
-    except RuntimeError:
-        return numba.njit(cache=False, **_OPTIONS)(func)
-
-
-def _helper(func):
-    """A function called from kernels only (compiled into, and cached with, them)."""
-    return numba.njit(cache=False, **_OPTIONS)(func)
+@_helper
+def _distort(x, y, dist):
+    """OpenCV's 5-coefficient lens model: normalised (x, y) → distorted (xd, yd)."""
+    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+    r2 = x * x + y * y
+    r4 = r2 * r2
+    r6 = r4 * r2
+    a1 = 2 * x * y
+    a2 = r2 + 2 * x * x
+    a3 = r2 + 2 * y * y
+    cdist = 1 + k1 * r2 + k2 * r4 + k3 * r6
+    return x * cdist + p1 * a1 + p2 * a2, y * cdist + p1 * a3 + p2 * a1
 
 
 @_helper
@@ -88,15 +82,7 @@ def _undistort(u, v, K, dist, max_iter, eps):
         x = (x0 - delta_x) * icdist
         y = (y0 - delta_y) * icdist
         # the reprojection error of the new estimate
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        a1 = 2 * x * y
-        a2 = r2 + 2 * x * x
-        a3 = r2 + 2 * y * y
-        cdist = 1 + k1 * r2 + k2 * r4 + k3 * r6
-        xd = x * cdist + p1 * a1 + p2 * a2
-        yd = y * cdist + p1 * a3 + p2 * a1
+        xd, yd = _distort(x, y, dist)
         error = math.sqrt((xd * fx + cx - u) ** 2 + (yd * fy + cy - v) ** 2)
     return x, y
 
@@ -111,18 +97,7 @@ def _project(X0, X1, X2, R, t, K, dist):
     if not zc > 1e-9:
         return np.nan, np.nan
     iz = 1.0 / zc
-    x = xc * iz
-    y = yc * iz
-    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
-    r2 = x * x + y * y
-    r4 = r2 * r2
-    r6 = r4 * r2
-    a1 = 2 * x * y
-    a2 = r2 + 2 * x * x
-    a3 = r2 + 2 * y * y
-    cdist = 1 + k1 * r2 + k2 * r4 + k3 * r6
-    xd = x * cdist + p1 * a1 + p2 * a2
-    yd = y * cdist + p1 * a3 + p2 * a1
+    xd, yd = _distort(xc * iz, yc * iz, dist)
     return xd * K[0, 0] + K[0, 2], yd * K[1, 1] + K[1, 2]
 
 
@@ -203,7 +178,9 @@ def project_hypotheses(X, Rs, ts, Ks, dists):
 @_helper
 def _lsq_rows(O, Dr, sel, n):
     """associate._lsq_point of the rays sel[:n] of (O, Dr): the same normal equations,
-    solved by Cramer's rule, in the same order. NaN when they do not fix a point."""
+    solved by Cramer's rule, in the same order. NaN when they do not fix a point. (The
+    same as _kernels._lsq_point, kept here: compiled code is not shared across kernel
+    files, see stages/_numba.py.)"""
     a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
     for t in range(n):
         r = sel[t]

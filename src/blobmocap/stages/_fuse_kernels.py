@@ -22,7 +22,7 @@ tests/stages/test_fuse3d.py checks the two paths agree within 1e-9 m with the sa
 views, masks and held flags on random rigs, points, outliers and NaNs.
 
 Compilation: compiled on first use and cached in __pycache__ next to this file
-(``cache=True``; see ``_jit`` for a read-only install); Fuse3D.open calls it once on a
+(``cache=True``; see ``stages._numba.jit`` for a read-only install); Fuse3D.open calls it once on a
 tiny input so that the first frame is not slow. Speed (one core): about 10 µs for 10
 blobs and 4 views, against about 0.3 ms for the numpy path's selection and integration.
 """
@@ -30,31 +30,14 @@ blobs and 4 views, against about 0.3 ms for the numpy path's selection and integ
 from __future__ import annotations
 
 import math
-import warnings
 
-import numba
 import numpy as np
+
+from blobmocap.stages._numba import jit as _jit
 
 #: sin² below which two rays are parallel: rays._PARALLEL_SIN2 (repeated here so that
 #: this module does not import the geometry package; test_fuse3d checks they agree).
 PARALLEL_SIN2 = 1e-12
-
-#: As stages/_kernels.py (not imported from there: that module belongs to the tracker
-#: and loads its own intrinsics): no GIL, numpy's error model (0 / 0 is NaN, as eq. 4
-#: needs where no ray is left, instead of a ZeroDivisionError).
-_OPTIONS = {"nogil": True, "error_model": "numpy"}
-
-
-def _jit(func):
-    """``numba.njit(cache=True, ...)``, or without the cache where no cache folder is
-    writable (numba raises RuntimeError at decoration then; the kernel still works,
-    compiled once per process)."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", numba.NumbaWarning)
-            return numba.njit(cache=True, **_OPTIONS)(func)
-    except RuntimeError:
-        return numba.njit(cache=False, **_OPTIONS)(func)
 
 
 @_jit

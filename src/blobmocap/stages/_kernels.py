@@ -44,42 +44,20 @@ track_view, against about 1.5 ms per view for the numpy path.
 from __future__ import annotations
 
 import math
-import warnings
 
 import llvmlite.binding as _llvm
-import numba
 import numpy as np
 from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
+from blobmocap.stages._numba import helper as _helper
+from blobmocap.stages._numba import jit as _jit
+
 if not np.little_endian:  # the packed pixels are b | g << 8 | r << 16 as a uint32
     raise ImportError("stages._kernels: expected a little-endian machine")
 #: llvm.prefetch's name: typed pointers before LLVM 15 (p0i8), opaque ones since (p0)
 _PREFETCH = "llvm.prefetch.p0" if _llvm.llvm_version_info[0] >= 15 else "llvm.prefetch.p0i8"
-
-
-#: numba options of every kernel: no GIL; numpy's error model (no ZeroDivisionError
-#: checks: every division here is by a count, an area or |B|² >= 1, never 0), which
-#: also shortens compilation.
-_OPTIONS = {"nogil": True, "error_model": "numpy"}
-
-
-def _jit(func):
-    """A kernel called from Python: ``numba.njit(cache=True, ...)``, or without the cache
-    where no cache folder is writable (numba raises RuntimeError at decoration then; the
-    kernels still work, compiled once per process)."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", numba.NumbaWarning)
-            return numba.njit(cache=True, **_OPTIONS)(func)
-    except RuntimeError:
-        return numba.njit(cache=False, **_OPTIONS)(func)
-
-
-def _helper(func):
-    """A function called from kernels only (compiled into, and cached with, them)."""
-    return numba.njit(cache=False, **_OPTIONS)(func)
 
 
 @intrinsic

@@ -433,13 +433,7 @@ class PoseStage:
         stage estimates over its first ``estimate_frames`` frames instead).
         Returns the estimate. Needs ``estimate_dims``; otherwise the prior is kept.
         """
-        xyz = np.asarray(xyz, dtype=np.float64)
-        if xyz.ndim != 3 or xyz.shape[1:] != (len(BLOBS), 3):
-            raise ValueError(f"xyz: expected (F, {len(BLOBS)}, 3), got {xyz.shape}")
-        if hints is not None:
-            hints = np.asarray(hints, dtype=np.float64)
-            if hints.shape != (xyz.shape[0], _N_HINTS, 3):
-                raise ValueError(f"hints: expected ({xyz.shape[0]}, {_N_HINTS}, 3), got {hints.shape}")
+        xyz, hints = _sequence_arrays(xyz, hints)
         if self.dims is None:
             raise ValueError("PoseStage.calibrate: call open() first")
         if self.config.estimate_dims:
@@ -786,6 +780,19 @@ class PoseStage:
         return target
 
 
+def _sequence_arrays(xyz, hints) -> tuple[np.ndarray, np.ndarray | None]:
+    """A session's blobs (F, 6, 3) and hints (F, 4, 3) or None as float64 arrays,
+    checked (ValueError on a wrong shape)."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if xyz.ndim != 3 or xyz.shape[1:] != (len(BLOBS), 3):
+        raise ValueError(f"xyz: expected (F, {len(BLOBS)}, 3), got {xyz.shape}")
+    if hints is not None:
+        hints = np.asarray(hints, dtype=np.float64)
+        if hints.shape != (xyz.shape[0], _N_HINTS, 3):
+            raise ValueError(f"hints: expected ({xyz.shape[0]}, {_N_HINTS}, 3), got {hints.shape}")
+    return xyz, hints
+
+
 def _finite(row) -> bool:
     """All three coordinates finite (rows are lists of floats)."""
     return math.isfinite(row[0]) and math.isfinite(row[1]) and math.isfinite(row[2])
@@ -929,13 +936,7 @@ def solve_sequence(
     hints : (F, 4, 3) float m world or None (wrist/ankle hints, see :meth:`PoseStage.process`).
     Returns dofs (F, 23) float64 (``conventions.DOFS`` order) and joints (F, J, 3) m world.
     """
-    xyz = np.asarray(xyz, dtype=np.float64)
-    if xyz.ndim != 3 or xyz.shape[1:] != (len(BLOBS), 3):
-        raise ValueError(f"xyz: expected (F, {len(BLOBS)}, 3), got {xyz.shape}")
-    if hints is not None:
-        hints = np.asarray(hints, dtype=np.float64)
-        if hints.shape != (xyz.shape[0], _N_HINTS, 3):
-            raise ValueError(f"hints: expected ({xyz.shape[0]}, {_N_HINTS}, 3), got {hints.shape}")
+    xyz, hints = _sequence_arrays(xyz, hints)
     stage = PoseStage().open(dims, config)
     dofs = np.empty((xyz.shape[0], len(DOFS)))
     for i in range(xyz.shape[0]):

@@ -189,6 +189,22 @@ def _torso_numpy(cls: np.ndarray, tr: "Track2D") -> tuple[int, float, float]:
     return n, mu, mv
 
 
+def _element_spans(element: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A structuring element (an ellipse: one run of columns per row) as the column
+    offsets from its centre of each row's run, (lo, hi) int64 (len(element),); an empty
+    row gets lo > hi. The kernels test a row with one prefix-sum lookup."""
+    r = len(element) // 2
+    lo = np.ones(len(element), np.int64)
+    hi = np.zeros(len(element), np.int64)
+    for i, row in enumerate(element):
+        on = np.flatnonzero(row)
+        if on.size:
+            if on.size != on[-1] - on[0] + 1:
+                raise ValueError(f"{name}: expected one run of columns per row")
+            lo[i], hi[i] = on[0] - r, on[-1] - r
+    return lo, hi
+
+
 class _NumpyPixels:
     """The pixel work of one frame's rectangle with numpy and OpenCV (the reference path).
 
@@ -359,28 +375,13 @@ class Track2D:
             int(OPEN_PX), float(self._gap), table, int(lut.bits), np.ascontiguousarray(self._remap),
             not self._identity,
         )
-        # the cuff element (an ellipse: one run of columns per row), as column offsets
-        # from its centre per row; an empty row gets lo > hi
-        self._span_lo = np.ones(len(self._cuff_kernel), np.int64)
-        self._span_hi = np.zeros(len(self._cuff_kernel), np.int64)
-        for i, row in enumerate(self._cuff_kernel):
-            on = np.flatnonzero(row)
-            if on.size:
-                if on.size != on[-1] - on[0] + 1:
-                    raise ValueError("cuff element: expected one run of columns per row")
-                self._span_lo[i], self._span_hi[i] = on[0] - self._cuff_r, on[-1] - self._cuff_r
-        # the torso opening's element the same way (none: no rows)
-        self._trunk_lo = np.zeros(0, np.int64)
-        self._trunk_hi = np.zeros(0, np.int64)
-        if self._trunk_kernel is not None:
-            kt = self._trunk_kernel
-            rt = len(kt) // 2
-            self._trunk_lo = np.ones(len(kt), np.int64)
-            self._trunk_hi = np.zeros(len(kt), np.int64)
-            for i, row in enumerate(kt):
-                on = np.flatnonzero(row)
-                if on.size:
-                    self._trunk_lo[i], self._trunk_hi[i] = on[0] - rt, on[-1] - rt
+        # the cuff element and the torso opening's as column spans per row (no opening:
+        # no rows)
+        self._span_lo, self._span_hi = _element_spans(self._cuff_kernel, "cuff element")
+        self._trunk_lo, self._trunk_hi = (
+            _element_spans(self._trunk_kernel, "torso opening") if self._trunk_kernel is not None
+            else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        )
         cfg = self.cfg
         if cfg.kmeans_iters < 1:
             raise ValueError(f"config.kmeans_iters: expected >= 1, got {cfg.kmeans_iters}")
