@@ -76,15 +76,21 @@ def render(body: dict | None, seed: int) -> tuple[np.ndarray, dict[str, np.ndarr
         paint = np.zeros((H, W, 3), np.uint8)
         label = np.zeros((H, W), np.uint8)  # 0 room, then the draw order below (last wins)
         cx = body["head"][0]
+
+        def hand(m, name):  # a disc, or an upright ellipse with half-axes body[name + "_axes"]
+            if name + "_axes" in body:
+                return cv2.ellipse(m, body[name], body[name + "_axes"], 0, 0, 360, 1, -1)
+            return cv2.circle(m, body[name], HAND_R, 1, -1)
+
         parts = [
             ("trousers", lambda m: (cv2.rectangle(m, (cx - 36, 290), (cx - 8, 412), 1, -1),
                                     cv2.rectangle(m, (cx + 8, 290), (cx + 36, 412), 1, -1))),
             ("shirt", lambda m: (cv2.rectangle(m, (cx - 40, 140), (cx + 40, 295), 1, -1),
-                                 cv2.line(m, (cx - 36, 150), (body["right_hand"][0] + 6, body["right_hand"][1] - 8), 1, 12),
+                                 cv2.line(m, (cx - 36, 150), body.get("right_sleeve_end", (body["right_hand"][0] + 6, body["right_hand"][1] - 8)), 1, 12),
                                  cv2.line(m, (cx + 36, 150), (body["left_hand"][0] - 6, body["left_hand"][1] - 8), 1, 12))),
             ("head", lambda m: cv2.circle(m, body["head"], HEAD_R, 1, -1)),
-            ("left_hand", lambda m: cv2.circle(m, body["left_hand"], HAND_R, 1, -1)),
-            ("right_hand", lambda m: cv2.circle(m, body["right_hand"], HAND_R, 1, -1)),
+            ("left_hand", lambda m: hand(m, "left_hand")),
+            ("right_hand", lambda m: hand(m, "right_hand")),
             ("left_foot", lambda m: cv2.circle(m, body["left_foot"], FOOT_R, 1, -1)),
             ("right_foot", lambda m: cv2.circle(m, body["right_foot"], FOOT_R, 1, -1)),
         ]
@@ -215,6 +221,37 @@ def test_cuff_surrounding_its_hand_is_dropped(lut, background, kernel):
     assert np.isfinite(out.cuffs_uv[li]).all()
     kept = tracker(lut, background, kernel=kernel, cuff_min_side=0.0).process(0, 0, img)
     assert np.linalg.norm(kept.cuffs_uv[ri] - rh) < 6.0  # on the hand: what the gate drops
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_cuff_of_a_hand_against_the_trunk_stays_on_the_forearm(lut, background, kernel):
+    """A long hand hanging against the trunk's side, its sleeve coming down onto its top:
+    the whole ring also holds the trunk's shirt along the hand, which pulls the cuff down
+    the hand. Of the elongated hand, only the ring beyond its centroid on the sleeve's side
+    counts (cuff_axis_ratio): the cuff stays in the hand's top half, nearer the wrist."""
+    from blobmocap.stages.track2d import CUFFS
+
+    body = default_body()
+    cx = body["head"][0]
+    top = 228
+    # touches the trunk (x >= cx - 40); the sleeve ends on the hand's top
+    body.update(right_hand=(cx - 50, top + 20), right_hand_axes=(9, 20), right_sleeve_end=(cx - 50, top + 2))
+    img, masks = render(body, seed=31)
+    ri = CUFFS.index("right_wrist")
+    hand = np.array(body["right_hand"], float)
+    out = tracker(lut, background, kernel=kernel).process(0, 0, img)
+    assert np.linalg.norm(out.blobs.uv[BLOB_INDEX["right_hand"]] - centroid(masks["right_hand"])) < 2.0
+    cuff = out.cuffs_uv[ri]
+    whole = tracker(lut, background, kernel=kernel, cuff_axis_ratio=0.0).process(0, 0, img).cuffs_uv[ri]
+    assert np.isfinite(cuff).all() and np.isfinite(whole).all()
+    # above the hand's centre, close to its axis (the vertical through its centre)
+    wrist = np.array([hand[0], top])  # the hand's top: where the sleeve ends
+    assert cuff[1] < hand[1] - 12, cuff  # in the hand's top half
+    # the whole ring: pulled down the hand by the trunk's shirt along it
+    assert whole[1] > cuff[1] + 6, (whole, cuff)
+    assert np.linalg.norm(whole - wrist) > np.linalg.norm(cuff - wrist) + 3, (whole, cuff)
+    with pytest.raises(ValueError, match="cuff_axis_ratio"):
+        tracker(lut, background, cuff_axis_ratio=0.5)
 
 
 def test_no_frame_and_no_person(lut, background):

@@ -804,21 +804,29 @@ def low_res_mean_open(cls, rx0, ry0, rx1, ry1, klass, open_lo, open_hi):
 
 
 @_jit
-def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi, cu, cv):
+def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi, cu, cv,
+              axis_ratio2):
     """The cuff ring of one part: pixels of class ``klass`` in the roi window [wx0, wx1) x
     [wy0, wy1) (the roi is ``cls[ry0:, rx0:]``) that the dilation (cv2.dilate, element rows ``span_lo[i]..span_hi[i]``
     column offsets at row offset i - r, r = len // 2) of the part reaches. The part is
     the pixels ``labels == label`` of a label image whose pixel (0, 0) is roi px (ox, oy).
 
-    Returns (count, mean column, mean row, one-sidedness) roi px, as cv2.mean over the
-    ring, and the mean resultant length of the unit vectors from (cu, cv) (roi px) to its
-    pixels (Track2DConfig.cuff_min_side).
+    Returns (count, mean column, mean row, one-sidedness) roi px: the count and mean of
+    the ring's pixels, and the mean resultant length of the unit vectors from (cu, cv)
+    (roi px, the part's centroid) to them (Track2DConfig.cuff_min_side). With
+    ``axis_ratio2`` > 0, a part elongated enough (the larger second moment about (cu, cv)
+    over the smaller > axis_ratio2) keeps only the ring pixels on the side of its long
+    axis the ring lies on (Track2DConfig.cuff_axis_ratio), when there are two or more.
     """
     ww = wx1 - wx0
     wh = wy1 - wy0
     lh, lw = labels.shape
     # prefix counts of the part's pixels along each window row
     pre = np.zeros((wh, ww + 1), np.int64)
+    npart = 0
+    mxx = 0.0
+    myy = 0.0
+    mxy = 0.0
     for y in range(wh):
         ly = wy0 + y - oy
         acc = 0
@@ -826,6 +834,12 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
             lx = wx0 + x - ox
             if 0 <= ly < lh and 0 <= lx < lw and labels[ly, lx] == label:
                 acc += 1
+                ex = (wx0 + x) - cu
+                ey = (wy0 + y) - cv
+                mxx += ex * ex
+                myy += ey * ey
+                mxy += ex * ey
+                npart += 1
             pre[y, x + 1] = acc
     r = span_lo.shape[0] // 2
     n = 0
@@ -833,6 +847,8 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
     sy = 0
     ux = 0.0
     uy = 0.0
+    ring_x = np.empty(ww * wh, np.int64)
+    ring_y = np.empty(ww * wh, np.int64)
     for y in range(wh):
         for x in range(ww):
             if cls[ry0 + wy0 + y, rx0 + wx0 + x] != klass:
@@ -850,6 +866,8 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
                     hit = True
                     break
             if hit:
+                ring_x[n] = wx0 + x
+                ring_y[n] = wy0 + y
                 n += 1
                 sx += wx0 + x
                 sy += wy0 + y
@@ -862,7 +880,42 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
     if n == 0:
         return 0, 0.0, 0.0, 0.0
     inv = 1.0 / n
-    return n, np.float64(sx) * inv, np.float64(sy) * inv, math.sqrt(ux * ux + uy * uy) * inv
+    side = math.sqrt(ux * ux + uy * uy) * inv
+    if axis_ratio2 > 0 and npart >= 2:
+        vx, vy = long_axis(mxx / npart, myy / npart, mxy / npart, axis_ratio2)
+        if ux * vx + uy * vy < 0:
+            vx, vy = -vx, -vy
+        if vx != 0.0 or vy != 0.0:
+            k = 0
+            kx = 0
+            ky = 0
+            for t in range(n):
+                if (ring_x[t] - cu) * vx + (ring_y[t] - cv) * vy >= 0:
+                    k += 1
+                    kx += ring_x[t]
+                    ky += ring_y[t]
+            if k >= 2:
+                kinv = 1.0 / k
+                return k, np.float64(kx) * kinv, np.float64(ky) * kinv, side
+    return n, np.float64(sx) * inv, np.float64(sy) * inv, side
+
+
+@_helper
+def long_axis(a, c, b, ratio2):
+    """The long axis (vx, vy), not normalised, of second moments [[a, b], [b, c]]: the
+    eigenvector of the larger eigenvalue l1; (0, 0) unless l1 > ratio2 * l2 (a round part
+    has no axis). Trigonometry-free, so that the numpy path computes the same floats."""
+    h = 0.5 * (a + c)
+    q = math.sqrt(0.25 * (a - c) * (a - c) + b * b)
+    l1 = h + q
+    l2 = h - q
+    if l2 < 0.0:
+        l2 = 0.0
+    if not l1 > ratio2 * l2:
+        return 0.0, 0.0
+    if a >= c:
+        return l1 - c, b
+    return b, l1 - a
 
 
 # -- §3 steps 2-4: one view's blobs, cuff points and candidates ---------------------------
@@ -876,7 +929,7 @@ def ring_mean(labels, label, ox, oy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, s
 # ids: the COLOR_CLASSES and blob indices track_view needs, in this order
 I_SKIN, I_SHIRT, I_TROUSERS, I_SOCKS, I_TORSO, I_HEAD, I_LH, I_RH, I_LF, I_RF = range(10)
 # params: the Track2DConfig values, in this order
-P_GATE, P_JUMP, P_MIN_REGION, P_N_MIN, P_ITERS, P_SCALE, P_CUFF_SIDE = range(7)
+P_GATE, P_JUMP, P_MIN_REGION, P_N_MIN, P_ITERS, P_SCALE, P_CUFF_SIDE, P_CUFF_AXIS2 = range(8)
 #: Flag rows of track_view: (kind, blob, blob, blob), -1 = none.
 FLAG_MERGED, FLAG_JUMP = 1, 2
 
@@ -1263,7 +1316,7 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
             _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comps[p_class[p]], comp_ox[p_class[p]], comp_oy[p_class[p]],
                        p_kind, p_label, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
                        ids[I_SHIRT] if p_class[p] == 0 else ids[I_TROUSERS], span_lo, span_hi, x0, y0,
-                       p_uv, params[P_CUFF_SIDE])
+                       p_uv, params[P_CUFF_SIDE], params[P_CUFF_AXIS2])
             if p_cuff[p, 0] > 0:
                 cuffs_uv[k, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
                 cuffs_uv[k, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5
@@ -1297,11 +1350,11 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
     hands = _candidates(seen[0, : nseen[0]], ids[I_HEAD], ids[I_SHIRT], n_min, scale,
                         cls, rx0, ry0, roi_w, roi_h, comps[0], comp_ox[0], comp_oy[0],
                         p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                        span_lo, span_hi, x0, y0, params[P_CUFF_SIDE])
+                        span_lo, span_hi, x0, y0, params[P_CUFF_SIDE], params[P_CUFF_AXIS2])
     feet = _candidates(seen[1, : nseen[1]], np.int64(-1), ids[I_TROUSERS], n_min, scale,
                        cls, rx0, ry0, roi_w, roi_h, comps[1], comp_ox[1], comp_oy[1],
                        p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                       span_lo, span_hi, x0, y0, params[P_CUFF_SIDE])
+                       span_lo, span_hi, x0, y0, params[P_CUFF_SIDE], params[P_CUFF_AXIS2])
     fl = np.empty((nf, 4), np.int64)
     for i in range(nf):
         for c in range(4):
@@ -1511,9 +1564,9 @@ def _heuristic_labels(blob_ids, claimed, free, r_cx, r_cy, rect, ids):
 
 @_helper
 def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side):
+               pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side, axis2):
     """Track2D._cuff of part p into p_cuff[p] (count, u, v internal px), once; min_side:
-    Track2DConfig.cuff_min_side."""
+    Track2DConfig.cuff_min_side, axis2: cuff_axis_ratio squared (0 = off)."""
     if p_cuff[p, 0] >= 0:
         return
     r = span_lo.shape[0] // 2
@@ -1531,7 +1584,7 @@ def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_
                 labels[pix_y[t] - wy0, pix_x[t] - wx0] = 1
         label, lox, loy = np.int64(1), wx0, wy0
     n, mu, mv, side = ring_mean(labels, label, lox, loy, wx0, wy0, wx1, wy1, cls, rx0, ry0, klass, span_lo, span_hi,
-                                p_uv[p, 0] - x0, p_uv[p, 1] - y0)
+                                p_uv[p, 0] - x0, p_uv[p, 1] - y0, axis2)
     if n >= 2 and side >= min_side:
         p_cuff[p, 0] = n
         p_cuff[p, 1] = mu + x0
@@ -1543,7 +1596,7 @@ def _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_
 @_helper
 def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy,
                 p_kind, p_label, p_blob, p_count, p_uv, p_box, p_pix, pix_x, pix_y, pix_c, p_cuff,
-                span_lo, span_hi, x0, y0, min_side):
+                span_lo, span_hi, x0, y0, min_side, axis2):
     """Track2D._candidates: the largest four parts of n_min pixels or more (ties in the
     order seen) other than ``exclude``'s, with their cuff points (class ``klass``)."""
     keep = np.empty(seen.shape[0], np.int64)
@@ -1571,7 +1624,7 @@ def _candidates(seen, exclude, klass, n_min, scale, cls, rx0, ry0, roi_w, roi_h,
         cnt[q] = p_count[p]
         lab[q] = p_blob[p]
         _part_cuff(p, cls, rx0, ry0, roi_w, roi_h, comp, ox, oy, p_kind, p_label, p_box, p_pix,
-                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side)
+                   pix_x, pix_y, pix_c, p_cuff, klass, span_lo, span_hi, x0, y0, p_uv, min_side, axis2)
         if p_cuff[p, 0] > 0:
             cuv[q, 0] = (p_cuff[p, 1] + 0.5) / scale - 0.5
             cuv[q, 1] = (p_cuff[p, 2] + 0.5) / scale - 0.5

@@ -29,7 +29,10 @@ Besides the six blobs, the stage reports *cuff points*: the centroid of the slee
 close to the wrists and ankles and are fused in 3-D like blobs (issue 3: use what the
 images show beyond the six centroids). **[our choice]** A cuff ring that wraps round
 more than half of its part (``cuff_min_side``) is dropped: that is a hand in front of the
-shirt or a foot before the other trouser leg, not the sleeve or the hem.
+shirt or a foot before the other trouser leg, not the sleeve or the hem. **[our choice]**
+Of an elongated part (a hand or foot seen side-on), only the ring's pixels beyond its
+centroid along its long axis, on the sleeve's side, count (``cuff_axis_ratio``): a hand
+hanging against the trunk is otherwise pulled towards the trunk's shirt.
 """
 
 from __future__ import annotations
@@ -84,6 +87,15 @@ class Track2DConfig:
     #: falls on the part, not at the sleeve or trouser hem. 0 = keep every cuff.
     #: bench/accuracy.py pooled MPJPE: 0 (keep all) 5.23 cm, 0.5 5.29, 2/pi 5.09.
     cuff_min_side: float = 2.0 / math.pi
+    #: A cuff ring keeps only its pixels on the sleeve's / hem's side of an elongated
+    #: part [our choice]: when the part's larger second moment about its centroid exceeds
+    #: the smaller by this ratio squared (the long axis over the short at least this), the
+    #: ring pixels beyond the line through the centroid across its long axis, on the side
+    #: the ring lies on, are kept (if two or more). A hand hanging beside the trunk has
+    #: trunk shirt next to its whole length; those pixels pulled the cuff sideways, off
+    #: the forearm. 0 = the whole ring.
+    #: bench/accuracy.py pooled MPJPE: 0 (whole ring) 4.83 cm, 1.5 4.70 (held out 4.74, 4.73).
+    cuff_axis_ratio: float = 1.5
     kmeans_iters: int = 6
     #: px per frame the foreground rectangle may grow or move before the search window
     #: around the last one falls back to the whole frame; None: always the whole frame.
@@ -172,6 +184,17 @@ class _Part:
         return m
 
 
+def _long_axis(a: float, c: float, b: float, ratio2: float) -> tuple[float, float]:
+    """stages/_kernels.long_axis (the same floats): the long axis (vx, vy), not normalised,
+    of second moments [[a, b], [b, c]], or (0, 0) unless l1 > ratio2 * l2."""
+    h = 0.5 * (a + c)
+    q = math.sqrt(0.25 * (a - c) * (a - c) + b * b)
+    l1, l2 = h + q, max(h - q, 0.0)
+    if not l1 > ratio2 * l2:
+        return 0.0, 0.0
+    return (l1 - c, b) if a >= c else (b, l1 - a)
+
+
 def _torso_numpy(cls: np.ndarray, tr: "Track2D") -> tuple[int, float, float]:
     """§3 step 2 on roi classes ``cls``: (count, mean column, mean row) of the shirt
     pixels among every 2nd pixel, in that subsampled grid's px (after the trunk opening
@@ -246,7 +269,8 @@ class _NumpyPixels:
         one-sidedness is the mean resultant length of the unit vectors from ``centre``
         (roi px) to those pixels (see Track2DConfig.cuff_min_side)."""
         wx0, wy0, wx1, wy1 = win
-        ring = cv2.dilate(part.mask(wx0, wy0, wx1, wy1), self.tr._cuff_kernel)
+        own = part.mask(wx0, wy0, wx1, wy1)
+        ring = cv2.dilate(own, self.tr._cuff_kernel)
         ring &= self.mask(klass)[wy0:wy1, wx0:wx1].view(np.uint8)
         n = cv2.countNonZero(ring)
         if n == 0:
@@ -260,7 +284,24 @@ class _NumpyPixels:
         # so that both paths compare the same number with cuff_min_side
         ux = float(np.cumsum(dx[away] / d[away])[-1]) if away.any() else 0.0
         uy = float(np.cumsum(dy[away] / d[away])[-1]) if away.any() else 0.0
-        return n, mu, mv, math.sqrt(ux * ux + uy * uy) * (1.0 / n)
+        side = math.sqrt(ux * ux + uy * uy) * (1.0 / n)
+        ratio2 = self.tr.cfg.cuff_axis_ratio ** 2
+        py, px = np.nonzero(own)
+        if ratio2 > 0 and len(px) >= 2:
+            # the part's second moments about its centroid, summed in pixel order as the kernel does
+            ex, ey = (wx0 + px) - centre[0], (wy0 + py) - centre[1]
+            m = len(px)
+            moments = [float(np.cumsum(v)[-1]) / m for v in (ex * ex, ey * ey, ex * ey)]
+            vx, vy = _long_axis(*moments, ratio2)
+            if ux * vx + uy * vy < 0:
+                vx, vy = -vx, -vy
+            if vx != 0.0 or vy != 0.0:
+                keep = dx * vx + dy * vy >= 0
+                k = int(keep.sum())
+                if k >= 2:
+                    kinv = 1.0 / k
+                    return k, float((wx0 + xs[keep]).sum()) * kinv, float((wy0 + ys[keep]).sum()) * kinv, side
+        return n, mu, mv, side
 
 
 class Track2D:
@@ -319,6 +360,8 @@ class Track2D:
         if isinstance(k, bool) or not isinstance(k, int) or k < 0 or (k > 0 and k % 2 == 0):
             raise ValueError(f"config.trunk_open_px: expected 0 or an odd int, got {k!r}")
         self._trunk_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)) if k > 0 else None
+        if not (math.isfinite(config.cuff_axis_ratio) and (config.cuff_axis_ratio == 0 or config.cuff_axis_ratio >= 1)):
+            raise ValueError(f"config.cuff_axis_ratio: expected 0 (off) or a number >= 1, got {config.cuff_axis_ratio!r}")
         if not (0.0 <= config.cuff_min_side <= 1.0):
             raise ValueError(f"config.cuff_min_side: expected a number in [0, 1], got {config.cuff_min_side!r}")
         r = int(np.ceil(config.cuff_radius_px))
@@ -385,10 +428,11 @@ class Track2D:
         cfg = self.cfg
         if cfg.kmeans_iters < 1:
             raise ValueError(f"config.kmeans_iters: expected >= 1, got {cfg.kmeans_iters}")
-        params = np.zeros(7)
+        params = np.zeros(8)
         params[[_kernels.P_GATE, _kernels.P_JUMP, _kernels.P_MIN_REGION, _kernels.P_N_MIN, _kernels.P_ITERS, _kernels.P_SCALE,
-                _kernels.P_CUFF_SIDE]] = (
-            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale, cfg.cuff_min_side)
+                _kernels.P_CUFF_SIDE, _kernels.P_CUFF_AXIS2]] = (
+            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale, cfg.cuff_min_side,
+            cfg.cuff_axis_ratio**2)
         self._params = params
         ids = np.zeros(10, np.int64)
         for i, v in ((_kernels.I_SKIN, SKIN), (_kernels.I_SHIRT, SHIRT), (_kernels.I_TROUSERS, TROUSERS),
