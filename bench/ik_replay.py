@@ -26,7 +26,10 @@ overrides; ``--dims``: the dimensions the stage is opened with, ``mocap`` (defau
 skeletons only, for a subject the ratios were not derived from), ``drillis`` (the
 runner's before) or ``joints`` (``BodyDims.from_joints(truth)``, an oracle);
 ``--estimate``: ``session`` (default, ``PoseStage.calibrate`` first, the offline runner's
-two passes), ``online`` (the stage estimates over its first frames) or ``none``.
+two passes), ``online`` (the stage estimates over its first frames) or ``none``. With
+``session``, the shoulder-level slices the runner wrote (``output/slices.csv``) are passed
+to ``calibrate`` as the runner passes them (``--no-slices``: not; the ``--steps`` rows
+before step 7 go without them).
 
 ``--steps`` prints the table of what each step bought (each row adds one thing):
 
@@ -135,6 +138,26 @@ class Session:
     blobs: np.ndarray  # (F, 6, 3)
     hints: np.ndarray | None  # (F, 4, 3)
     output: np.ndarray | None  # (F, J, 3) the pipeline's own joints, when there
+    slices: np.ndarray | None = None  # (F, V, 4) shoulder-level slices (output/slices.csv), when there
+
+
+def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
+    """(len(frames), V, 4) rows (ex, ey, width_m, z_m) of output/slices.csv, NaN where a
+    frame/camera has none; None when the file is missing (a session processed before it)."""
+    if not path.exists():
+        return None
+    import csv  # noqa: PLC0415
+
+    with path.open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    cams = sorted({r["camera"] for r in rows})
+    out = np.full((len(frames), max(len(cams), 1), 4), np.nan)
+    where = {int(f): i for i, f in enumerate(frames)}
+    for r in rows:
+        i = where.get(int(r["frame"]))
+        if i is not None:
+            out[i, cams.index(r["camera"])] = [float(r[k]) for k in ("ex", "ey", "width_m", "z_m")]
+    return out
 
 
 def load_session(root: Path, args) -> Session:
@@ -158,13 +181,15 @@ def load_session(root: Path, args) -> Session:
     f_b, blobs, _, _ = _points(out / "blobs3d.csv", BLOBS)
     f_c, cuffs, _, _ = _points(out / "cuffs3d.csv", CUFFS)
     f_o, joints, _, _ = _points(out / "joints3d.csv", JOINTS) if (out / "joints3d.csv").exists() else (f_b, None, 0, 0)
+    frames = f_b
     if not (np.array_equal(f_b, f_t) and np.array_equal(f_c, f_t)):
         frames = np.intersect1d(np.intersect1d(f_b, f_c), f_t)
         truth = truth[np.isin(f_t, frames)]
         blobs, cuffs = blobs[np.isin(f_b, frames)], cuffs[np.isin(f_c, frames)]
         joints = joints[np.isin(f_o, frames)] if joints is not None else None
     cuffs = np.where(held_repeats(cuffs)[..., None], np.nan, cuffs)
-    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints)
+    slices = load_slices(out / "slices.csv", frames)
+    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices)
 
 
 # ------------------------------------------------------------------------- running
@@ -209,7 +234,7 @@ def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, B
     cfg = dataclasses.replace(base, **cfg_kw)
     stage = PoseStage().open(prior_dims(s, args), cfg)
     if args.estimate == "session":  # the runner's optional first pass
-        stage.calibrate(s.blobs, s.hints)
+        stage.calibrate(s.blobs, s.hints, None if args.no_slices else s.slices)
     joints = np.empty_like(s.truth)
     t0 = time.perf_counter()
     for f in range(len(s.blobs)):
@@ -252,6 +277,7 @@ STEPS: tuple[tuple[str, dict], ...] = (
     ("5 + shoulders, arm length from the wrists' reach",
      {"config": "plain", "estimate": "session", "set": {"hint_gate_m": 0.04, "neck": "lean"}}),
     ("6 + arm swivel 1/4 to the cuff's (for_images)", {"config": "images", "estimate": "session"}),
+    ("7 + shoulders' breadth from the shoulder-level slices", {"config": "images", "estimate": "session", "slices": True}),
     ("6, online (no first pass)", {"config": "images", "estimate": "online"}),
     ("6, leave-one-skeleton-out ratios", {"config": "images", "estimate": "session", "loso": True}),
     ("oracle: 6 with the true skeleton", {"config": "images", "dims": "joints", "estimate": "session",
@@ -285,7 +311,9 @@ def steps_table(sessions: list[Session], args) -> dict:
     print("|---" * (len(cols) + 1) + "|")
     out = {}
     for label, step in STEPS:
-        a = argparse.Namespace(**{**vars(args), "dims": "mocap", "loso": False, **{k: v for k, v in step.items() if k != "set"}})
+        a = argparse.Namespace(**{**vars(args), "dims": "mocap", "loso": False,
+                                  **{k: v for k, v in step.items() if k not in ("set", "slices")}})
+        a.no_slices = args.no_slices or not step.get("slices", False)
         res, _ = run_all(sessions, a, step.get("set", {}), quiet=True)
         fig = res["pooled"]
         out[label] = fig
@@ -311,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise-cm", type=float, default=0.0, help="with --truth-blobs: Gaussian noise per coordinate, cm")
     ap.add_argument("--hint-offset-cm", type=float, default=0.0, help="with --truth-blobs: hints this far up the forearm/shank")
     ap.add_argument("--no-hints", action="store_true", help="feed no wrist/ankle hints")
+    ap.add_argument("--no-slices", action="store_true",
+                    help="calibrate without output/slices.csv (the shoulders' breadth from the wrists' reach)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed (--truth-blobs)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a PoseConfig field")
     ap.add_argument("--per-joint", action="store_true", help="print every joint's median too")

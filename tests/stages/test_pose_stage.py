@@ -578,3 +578,75 @@ def test_image_settings_and_new_config_validation() -> None:
                 {"estimate_every": 1.5}, {"leg_hint_swivel_weight": 2.0}, {"neck": "nod"}):
         with pytest.raises(ValueError):
             PoseConfig(**bad)
+
+
+# -- the shoulders' breadth from shoulder-level slices (PoseStage.calibrate ``slices``) ----------
+from blobmocap.stages.pose import fit_shoulder_breadth, shoulder_breadth_samples  # noqa: E402
+from blobmocap.stages.shoulder_slice import SLICE_BELOW_HEAD  # noqa: E402
+
+
+def stadium_slices(y_axes: np.ndarray, shw: float, cfg: PoseConfig, dims: BodyDims, z: np.ndarray,
+                   view_yaw: np.ndarray) -> np.ndarray:
+    """(F, 2, 4) slices of a "stadium" cross-section (the shoulders' outer edges less rho,
+    thickened by rho) seen by two views with perpendicular image rows at ``view_yaw``
+    (rad, per frame), the body's lateral axes ``y_axes`` (F, 3)."""
+    from blobmocap.stages.pose import _stature
+
+    rho = 0.5 * cfg.chest_depth * _stature(dims)
+    half = shw + cfg.upper_arm_radius * _stature(dims) - rho
+    out = np.empty((len(z), 2, 4))
+    for k, yaw in enumerate((view_yaw, view_yaw + math.pi / 2)):
+        e = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+        cos = np.abs((e * y_axes[:, :2]).sum(-1)) / np.linalg.norm(y_axes[:, :2], axis=-1)
+        out[:, k] = np.column_stack([e, 2.0 * (half * cos + rho), z])
+    return out
+
+
+def test_shoulder_breadth_from_two_perpendicular_views_needs_no_heading() -> None:
+    """Whatever the body's heading and the views' directions, two views with perpendicular
+    image rows give the breadth exactly (the stadium); frames whose wrists are raised,
+    and views that are not perpendicular, give no sample."""
+    rng = np.random.default_rng(60)
+    n = 50
+    psi = rng.uniform(-math.pi, math.pi, n)
+    y = np.column_stack([np.cos(psi), np.sin(psi), np.zeros(n)])
+    z = np.full(n, 1.3)
+    slices = stadium_slices(y, 0.11, CONFIG, DIMS, z, rng.uniform(-math.pi, math.pi, n))
+    wrists = np.full((n, 2), 0.9)
+    got = shoulder_breadth_samples(slices, wrists, DIMS, CONFIG)
+    np.testing.assert_allclose(got, 0.11, atol=1e-12)
+    assert fit_shoulder_breadth(got, DIMS, CONFIG) == pytest.approx(0.11)
+    wrists[: n // 2, 1] = 1.2  # a hand above the slice - 0.25 m: those frames are left out
+    assert len(shoulder_breadth_samples(slices, wrists, DIMS, CONFIG)) == n - n // 2
+    skew = slices.copy()
+    skew[:, 1, :2] = slices[:, 0, :2] @ np.array([[math.cos(0.5), math.sin(0.5)], [-math.sin(0.5), math.cos(0.5)]])
+    assert len(shoulder_breadth_samples(skew, wrists, DIMS, CONFIG)) == 0  # 29° off perpendicular
+    # too few samples: no measurement; an implausible one is clamped to 1.5 x the prior's
+    assert fit_shoulder_breadth(got[: CONFIG.slice_min_rows - 1], DIMS, CONFIG) is None
+    assert fit_shoulder_breadth(np.full(40, 1.0), DIMS, CONFIG) == pytest.approx(1.5 * DIMS.shoulder_half_width)
+
+
+def test_calibrate_takes_the_measured_shoulder_breadth() -> None:
+    """The session of test_calibrate_measures_the_subject_from_a_session with slices of
+    its true shoulders (two perpendicular views per frame): the breadth is the measured
+    one, closer to the truth than the reach fit's; the reach still fits the rest."""
+    rng = np.random.default_rng(42)
+    prior = BodyDims.from_height(1.70, ratios="mocap")
+    truth = dataclasses.replace(prior, shoulder_half_width=0.12, shoulder_height=0.44, upper_arm=0.25, forearm=0.19)
+    q = _subject_session(rng, truth)
+    J = forward_kinematics(q, truth)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0)
+    y = np.stack([rotation_matrix(r)[:, 1] for r in q[:, 3:6]])
+    z = xyz[:, BLOB_INDEX["head"], 2] - SLICE_BELOW_HEAD * 1.70
+    slices = stadium_slices(y, 0.12, cfg, prior, z, np.full(len(q), 0.3))
+    reach_only = PoseStage().open(prior, cfg).calibrate(xyz, hints)
+    stage = PoseStage().open(prior, cfg)
+    est = stage.calibrate(xyz, hints, slices)
+    assert est.shoulder_half_width_m == pytest.approx(0.12, abs=1e-3)
+    assert est.dims.shoulder_half_width == est.shoulder_half_width_m
+    assert abs(est.dims.shoulder_half_width - 0.12) < abs(reach_only.dims.shoulder_half_width - 0.12)
+    assert abs(est.dims.shoulder_height - 0.44) < abs(prior.shoulder_height - 0.44)
+    assert est.dims.upper_arm != prior.upper_arm  # the arm's length is still fitted
+    with pytest.raises(ValueError, match="slices"):
+        stage.calibrate(xyz, hints, slices[:-1])

@@ -11,9 +11,11 @@ blobs3d.csv records per blob the number of rays used (``<blob>_views``) and whic
 cameras gave them (``<blob>_viewmask``: bit c set for camera c of calibration.toml).
 
 Offline runs take two passes: perception (tracking, association, fusion) over every
-frame, writing blobs2d / blobs3d / cuffs3d; then the IK, with the subject's proportions
-measured from the whole session (``PoseStage.calibrate``), writing joints, pose, BVH
-and TRC. The live runtime will do it in one pass (the stage estimates over its first
+frame, writing blobs2d / blobs3d / cuffs3d, and on every ``SLICE_EVERY``-th frame the
+shirt's width at shoulder level in each view (stages/shoulder_slice.py, slices.csv); then
+the IK, with the subject's proportions measured from the whole session
+(``PoseStage.calibrate``, the shoulders' breadth from those widths), writing joints, pose,
+BVH and TRC. The live runtime will do it in one pass (the stage estimates over its first
 frames), as ``FramePipeline.process`` does.
 
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
@@ -31,9 +33,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from blobmocap.conventions import BLOB_LABELS, BLOBS, DOFS, JOINTS, time_us, xyz_columns
+from blobmocap.conventions import BLOB_INDEX, BLOB_LABELS, BLOBS, DOFS, JOINTS, time_us, xyz_columns
 from blobmocap.errors import InputError
 from blobmocap.types import Blobs2D, Blobs3D
+
+
+#: Shoulder-level slices (stages/shoulder_slice.py) are measured on every this-many-th frame.
+SLICE_EVERY = 3
 
 
 @dataclass(frozen=True)
@@ -302,6 +308,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
     from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
     from blobmocap.stages.track2d import CUFFS  # noqa: PLC0415
 
     t_start = time.perf_counter()
@@ -329,13 +336,15 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
     wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS), *[f"{c}_views" for c in CUFFS]])
+    ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
     bvh = BvhWriter(out / "motion.bvh", dims, fps)
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     all_joints = []
-    kept_b3, kept_hints, kept_rects, kept_blobs2d = [], [], [], []
+    kept_b3, kept_hints, kept_rects, kept_blobs2d, kept_slices = [], [], [], [], []
+    no_slice = np.full((len(rig), 4), np.nan)
     try:
         # Pass 1: perception. Every frame's 2-D and 3-D blobs are written as they come.
         iters = [iter_frames(p) for p in sources]
@@ -354,6 +363,15 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *per.view_mask.tolist()])
             wc.write([f, t, *per.cuffs3d.xyz.ravel(), *per.cuffs3d.views.tolist()])
             kept_b3.append(b3)
+            # the shirt's width at shoulder level, for the shoulders' breadth (every
+            # SLICE_EVERY-th frame is plenty for a statistic over the session)
+            sl = no_slice
+            if f % SLICE_EVERY == 0:
+                sl = shoulder_slice(images, list(rig), lut, b3.xyz[BLOB_INDEX["head"]], b3.xyz[BLOB_INDEX["torso"]], height)
+                for c, row in zip(rig, sl):
+                    if np.isfinite(row[2]):
+                        ws.write([f, c.name, *row])
+            kept_slices.append(sl)
             kept_hints.append(pipe.hints_of(per.cuffs3d) if cfg.use_cuffs else np.full((4, 3), np.nan))
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
@@ -362,7 +380,9 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         # The subject's proportions, measured over the whole session (METHOD.md §5.2 asks
         # for lengths from a height or from the data; offline we can use all of it).
         if kept_b3:
-            pipe.pose.calibrate(np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None)
+            pipe.pose.calibrate(
+                np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None, np.stack(kept_slices)
+            )
         # Pass 2: the IK on every frame, and the exports.
         iters = [iter_frames(p) for p in sources] if overlays else None
         for f, b3 in enumerate(tqdm(kept_b3, desc="fit", unit="frame", disable=not cfg.progress, file=sys.stderr)):
@@ -384,7 +404,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                         if f == n_frames // 2:
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
     finally:
-        for w in (w2d, w3d, wj, wp, wc):
+        for w in (w2d, w3d, wj, wp, wc, ws):
             w.close()
         bvh.close()
         trc.close()

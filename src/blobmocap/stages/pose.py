@@ -56,7 +56,12 @@ from the ankle, the head's forward lean β0 against the vertical (``neck="lean"`
 trunk is upright on average, so the body axis is head - torso tilted back by the median
 lean; unlike "length", a head-torso distance that shrinks when raised sleeves lift the
 shirt's centroid is not read as a nod), and the shoulders' breadth and height and the
-arm length from where the wrists reach (:func:`fit_reach_sphere`). Online it estimates
+arm length from where the wrists reach (:func:`fit_reach_sphere`). Offline, given the
+shirt's widths at shoulder level in the views (``calibrate(..., slices)``), the breadth is
+measured from those instead (:func:`shoulder_breadth_samples`: the wrists' reach cannot
+tell narrow shoulders with splayed arms from broad ones with straight arms; the skeletons
+of shared/data put the shoulder joints 10 to 18 cm from the midline), and the reach fits
+the shoulders' height and the arm. Online it estimates
 over its first ``estimate_frames`` frames (cheap statistics every ``estimate_every``
 frames, the arm fit every 4th time; ~2-3 ms on those frames) and then keeps the result;
 offline, :meth:`PoseStage.calibrate` runs two passes over the whole session first so
@@ -81,7 +86,7 @@ import numpy as np
 
 from blobmocap.body import ik
 from blobmocap.body.model import BodyDims, rotation_matrix, standing_dofs
-from blobmocap.conventions import BLOB_INDEX, BLOBS, DOFS
+from blobmocap.conventions import BLOB_INDEX, BLOBS, DOFS, JOINT_INDEX
 from blobmocap.types import Blobs3D, Pose
 
 __all__ = [
@@ -91,11 +96,16 @@ __all__ = [
     "SubjectEstimate",
     "estimate_subject",
     "fit_reach_sphere",
+    "fit_shoulder_breadth",
+    "shoulder_breadth_samples",
     "solve_sequence",
 ]
 
 _LEFT_FOOT, _RIGHT_FOOT = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 _TORSO, _HEAD = BLOB_INDEX["torso"], BLOB_INDEX["head"]
+_LEFT_WRIST, _RIGHT_WRIST = JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]
+#: Flags of a frame whose wrists are not this frame's (held or neutral root or arms).
+_NOT_THIS_FRAME = frozenset(f"{k}:{w}" for k in ("held", "neutral") for w in ("root", "left_arm", "right_arm"))
 _LIMB_BLOBS = np.array([BLOB_INDEX[b] for b in ("left_hand", "right_hand", "left_foot", "right_foot")])
 _N_HINTS = 4  # left_wrist, right_wrist, left_ankle, right_ankle (conventions.LIMBS order)
 _NECK = DOFS.index("neck_pitch")
@@ -159,6 +169,14 @@ class PoseConfig:
         height, arm length).
     torso_calib_frames, torso_min_frames : ``estimate_torso_blob``'s frames (see
         :meth:`PoseStage._torso_below_neck`).
+    upper_arm_radius : the upper arm's radius over the stature (0.03: 5 cm at 1.70 m),
+        what the shoulder-level widths of :meth:`PoseStage.calibrate` ``slices`` span
+        beyond the shoulder joints on each side.
+    slice_hang_m : m, a frame's slices count when both wrists are at least this far
+        below the slice (the arms hang; raised arms widen the slice).
+    slice_min_rows : the fewest samples (pairs of views x frames) for a shoulder breadth.
+    chest_depth : the shoulder-level cross-section's depth over the stature (0.135: 23 cm
+        at 1.70 m), :func:`shoulder_breadth_samples`' trunk thickness.
     max_iter, tol_rad : the limb solver's secant search (rad; 1e-7 rad moves an elbow
         by < 0.1 µm).
     """
@@ -188,6 +206,10 @@ class PoseConfig:
     estimate_every: int = 15
     torso_calib_frames: int = 300
     torso_min_frames: int = 15
+    upper_arm_radius: float = 0.03
+    slice_hang_m: float = 0.25
+    slice_min_rows: int = 20
+    chest_depth: float = 0.135
     tol_rad: float = 1e-7
 
     def __post_init__(self) -> None:
@@ -223,7 +245,11 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.feet_line_soft_m: expected None or > 0 m, got {self.feet_line_soft_m!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0:
             raise ValueError(f"PoseConfig.max_iter: expected an int >= 0, got {self.max_iter!r}")
-        for name in ("estimate_frames", "estimate_every", "torso_calib_frames", "torso_min_frames"):
+        for name in ("upper_arm_radius", "slice_hang_m", "chest_depth"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
+        for name in ("estimate_frames", "estimate_every", "torso_calib_frames", "torso_min_frames", "slice_min_rows"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PoseConfig.{name}: expected an int >= 1, got {value!r}")
@@ -274,6 +300,8 @@ class SubjectEstimate:
         hints lie from the wrist / ankle.
     torso_below_neck_m : m or None, the torso blob's depth below the neck base
         (None: the stage's own ``_torso_below_neck``).
+    shoulder_half_width_m : m or None, the shoulders' half breadth measured in the images
+        (:func:`fit_shoulder_breadth`); None: fitted from the wrists' reach, or the prior's.
     frames : frames the estimate rests on (0 = the prior alone).
     """
 
@@ -285,6 +313,7 @@ class SubjectEstimate:
     torso_below_neck_m: float | None = None
     head_lean_rad: float | None = None
     frames: int = 0
+    shoulder_half_width_m: float | None = None
 
     @classmethod
     def from_prior(cls, dims: BodyDims, config: PoseConfig) -> SubjectEstimate:
@@ -424,10 +453,18 @@ class PoseStage:
         """The subject estimate in use (:class:`SubjectEstimate`)."""
         return self._estimate
 
-    def calibrate(self, xyz: np.ndarray, hints: np.ndarray | None = None) -> SubjectEstimate:
+    def calibrate(
+        self, xyz: np.ndarray, hints: np.ndarray | None = None, slices: np.ndarray | None = None
+    ) -> SubjectEstimate:
         """A first pass over a whole session: estimate the subject from all its frames.
 
         xyz : (F, 6, 3) m world blobs; hints : (F, 4, 3) or None (as :meth:`process`).
+        slices : (F, V, 4) or None, per frame and view the shirt's width at shoulder level
+            (:func:`blobmocap.stages.shoulder_slice.shoulder_slice` rows ``(ex, ey, width_m,
+            z_m)``, NaN where not measured): the shoulders' breadth is then measured
+            (:func:`shoulder_breadth_samples`, on the frames whose arms hang in pass 1)
+            instead of fitted from the wrists' reach, which then fits the shoulders' height
+            and the arm's length only.
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
         stage estimates over its first ``estimate_frames`` frames instead).
@@ -436,16 +473,24 @@ class PoseStage:
         xyz, hints = _sequence_arrays(xyz, hints)
         if self.dims is None:
             raise ValueError("PoseStage.calibrate: call open() first")
+        if slices is not None:
+            slices = np.asarray(slices, dtype=np.float64)
+            if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
+                raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
         if self.config.estimate_dims:
             # Pass 1: cuff offsets, blob distances and the head's lean (prior dimensions).
             self._reset_state()
             self._reset_estimation()
             self._est_limit = xyz.shape[0] + 1  # no warm-up limit: every frame counts
             self._reach_every = 0  # no arm fit yet
-            self._run(xyz, hints)
+            wrists = self._run(xyz, hints, record=slices is not None)
             first = estimate_subject({**self._samples, "reach": []}, self._prior_estimate(), self.config)
             below = self._below if first.torso_below_neck_m is None else first.torso_below_neck_m
             first = dataclasses.replace(first, torso_below_neck_m=below)
+            if slices is not None:
+                samples = shoulder_breadth_samples(slices, wrists, self.prior_dims, self.config)
+                shw = fit_shoulder_breadth(samples, self.prior_dims, self.config)
+                first = dataclasses.replace(first, shoulder_half_width_m=shw)
             # Pass 2: with those fixed, where the wrists reach → the arms' dimensions.
             self._set_estimate(first)
             self._reset_state()
@@ -458,9 +503,15 @@ class PoseStage:
         self._reset_state()
         return self._estimate
 
-    def _run(self, xyz: np.ndarray, hints: np.ndarray | None) -> None:
+    def _run(self, xyz: np.ndarray, hints: np.ndarray | None, record: bool = False) -> np.ndarray | None:
+        """Solve every frame; with ``record``, (F, 2) the wrists' world heights per frame
+        (NaN where the root or an arm was held or neutral: not this frame's)."""
+        out = np.full((xyz.shape[0], 2), np.nan) if record else None
         for f in range(xyz.shape[0]):
-            self.solve(xyz[f], None if hints is None else hints[f])
+            _, flags = self.solve(xyz[f], None if hints is None else hints[f])
+            if out is not None and not any(fl in _NOT_THIS_FRAME for fl in flags):
+                out[f] = self.last_joints()[[_LEFT_WRIST, _RIGHT_WRIST], 2]
+        return out
 
     def _prior_estimate(self) -> SubjectEstimate:
         return SubjectEstimate.from_prior(self.prior_dims, self.config)
@@ -853,6 +904,60 @@ def fit_reach_sphere(
     return c, float(x[-1])
 
 
+def _stature(dims: BodyDims) -> float:
+    """The standing height of ``dims``: the head centre's standing height over its ratio
+    to the stature (H for ``BodyDims.from_height(H)``, within 1 % for its other ratios)."""
+    return (dims.ankle_height + dims.shank + dims.thigh + dims.neck_height + dims.head_center) / ik._standing_head_ratio()
+
+
+def shoulder_breadth_samples(slices: np.ndarray, wrist_z: np.ndarray, prior: BodyDims, config: PoseConfig) -> np.ndarray:
+    """Samples (N,) m of the shoulders' half breadth from shoulder-level silhouette widths.
+
+    slices : (F, V, 4) rows ``(ex, ey, width_m, z_m)`` (stages/shoulder_slice.py), NaN
+        where not measured.  wrist_z : (F, 2) m, the wrists' heights (NaN = unknown).
+    The cross-section at the slice is modelled as the shoulder line thickened by the
+    trunk's half depth rho (a "stadium": the segment between the shoulders' outer edges
+    less rho, of half length L, dilated by a disc of radius rho). Seen along a direction at
+    angle θ to its lateral axis it spans 2 (L |cos θ| + rho); two views whose image rows
+    are perpendicular give (w1/2 - rho)² + (w2/2 - rho)² = L², whatever the body's heading
+    (which the IK's pass over the session need not have right: feet crossing a stride
+    turn it by tens of degrees). A sample is L + rho (the outer edge) less the upper arm's
+    radius, for each such pair of views (rows within 15 degrees of perpendicular) of each
+    frame whose two wrists hang ``config.slice_hang_m`` below the slice (raised arms widen
+    it). rho = ``config.chest_depth`` / 2 and the arm's radius ``config.upper_arm_radius``,
+    times the stature of ``prior``.
+    """
+    slices = np.asarray(slices, dtype=np.float64)
+    stature = _stature(prior)
+    rho = 0.5 * config.chest_depth * stature
+    arm_r = config.upper_arm_radius * stature
+    top = np.max(np.asarray(wrist_z, dtype=np.float64), axis=1)
+    out = []
+    n_views = slices.shape[1]
+    for i in range(n_views):
+        for j in range(i + 1, n_views):
+            a, b = slices[:, i], slices[:, j]
+            across = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+            ok = np.isfinite(a[:, 2]) & np.isfinite(b[:, 2]) & (across <= math.sin(math.radians(15)))
+            ok &= top <= a[:, 3] - config.slice_hang_m  # NaN wrists: False
+            u = np.maximum(0.5 * a[ok, 2] - rho, 0.0)
+            v = np.maximum(0.5 * b[ok, 2] - rho, 0.0)
+            out.append(np.hypot(u, v) + rho - arm_r)
+    return np.concatenate(out) if out else np.empty(0)
+
+
+def fit_shoulder_breadth(samples: np.ndarray, prior: BodyDims, config: PoseConfig) -> float | None:
+    """The shoulders' half breadth (m): the median of :func:`shoulder_breadth_samples`
+    (a hand or elbow that widens a row moves the median little), clamped to 0.5-1.5 x the
+    prior's; None with fewer than ``config.slice_min_rows`` samples."""
+    samples = np.asarray(samples, dtype=np.float64)
+    samples = samples[np.isfinite(samples)]
+    if samples.size < config.slice_min_rows:
+        return None
+    half = float(np.median(samples))
+    return min(max(half, 0.5 * prior.shoulder_half_width), 1.5 * prior.shoulder_half_width)
+
+
 def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: PoseConfig) -> SubjectEstimate:
     """The subject's blob/cuff geometry, head lean and arm dimensions from per-frame samples.
 
@@ -903,14 +1008,17 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
         head_lean = float(np.median(lean)) - config.trunk_lean_rad
     reach = np.asarray(samples.get("reach", ()), dtype=np.float64).reshape(-1, 4)
     arms = reach[reach[:, 0] < 2]
-    dims = d
+    measured = prior.shoulder_half_width_m  # from the images, when calibrate had slices
+    dims = d if measured is None else dataclasses.replace(d, shoulder_half_width=measured)
     if config.fit_reach and len(arms) >= 2 * _MIN_SAMPLES:
         pts = arms[:, 1:].copy()
         pts[arms[:, 0] == 1, 1] *= -1.0  # the right arm mirrored onto the left
         arm0 = d.upper_arm + d.forearm
         s = config.fit_sigma_m
+        # a measured breadth is kept: the reach then fits the shoulders' height and the arm
+        free = (1, 2) if measured is None else (2,)
         c, arm = fit_reach_sphere(
-            pts, np.array([0.0, d.shoulder_half_width, d.shoulder_height]), arm0, (1, 2), np.array([s, s, s])
+            pts, np.array([0.0, dims.shoulder_half_width, d.shoulder_height]), arm0, free, np.full(len(free) + 1, s)
         )
         k = min(max(arm / arm0, 0.7), 1.3)
         dims = dataclasses.replace(
@@ -921,7 +1029,9 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
             shoulder_height=min(max(float(c[2]), 0.5 * d.neck_height), 1.3 * d.neck_height),
         )
     n = int(max(hand.size, foot.size, lean.size) // 2)
-    return SubjectEstimate(dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n)
+    return SubjectEstimate(
+        dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n, measured
+    )
 
 
 def solve_sequence(
