@@ -314,6 +314,27 @@ def test_toe_hints_steer_the_heading_when_the_feet_line_misleads() -> None:
     assert abs(ik.wrap(pan(hinted) - 0.4)) < 0.05
 
 
+def test_a_swinging_foot_steers_the_heading_less() -> None:
+    """The toe cue of a foot lifted in its swing (toe_lift_m): the right foot hangs behind,
+    10 cm above the left, its toe cue pointing back and to the side; the heading is led
+    astray unless that cue is down-weighted (to 0 at 8 cm above the other foot, here)."""
+    q = standing_dofs(DIMS, heading=0.4)
+    J = forward_kinematics(q, DIMS)
+    xyz = blob_centres(J)
+    hints = J[HINT_JOINTS].copy()
+    fwd = np.array([math.cos(0.4), math.sin(0.4), 0.0])
+    rf = BLOB_INDEX["right_foot"]
+    xyz[rf] += np.array([0.0, 0.0, 0.10]) - 0.10 * fwd
+    back = np.array([math.cos(0.4 + 2.2), math.sin(0.4 + 2.2), 0.0])  # back and to the side
+    hints[3] = xyz[rf] - 0.12 * back + np.array([0.0, 0.0, 0.02])  # its toe cue points that way
+    cfg = PoseConfig(swivel=SWIVEL, heading_memory=0.0, feet_line_weight=0.0)
+    pan = lambda p: math.atan2(*rotation_matrix(p.dofs[3:6])[[1, 0], 0])  # noqa: E731
+    plain = PoseStage().open(DIMS, cfg).process(blobs3d(xyz), hints)
+    lifted = PoseStage().open(DIMS, dataclasses.replace(cfg, toe_lift_m=0.08)).process(blobs3d(xyz), hints)
+    assert abs(ik.wrap(pan(plain) - 0.4)) > 0.3
+    assert abs(ik.wrap(pan(lifted) - 0.4)) < 0.05
+
+
 def test_solve_sequence_equals_the_stage_and_checks_shapes() -> None:
     q = smooth_sequence(30)
     xyz = blob_centres(forward_kinematics(q, DIMS))

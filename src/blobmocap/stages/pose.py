@@ -138,6 +138,9 @@ class PoseConfig:
         scaled by ``min(1, projected length / (foot/2))²`` so that a foot pointing along
         the body axis (toes down) counts little.
     heading_memory : weight of the previous frame's heading (0 = none).
+    toe_lift_m : m or None. A toe cue's weight falls linearly to 0 as its foot rises this
+        far above the other foot: a foot in its swing hangs from the ankle, pointing down
+        and back (None: no such test).
 
     The heading and neck defaults were chosen on the held-out real clips of
     ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
@@ -190,6 +193,7 @@ class PoseConfig:
     feet_line_soft_m: float | None = 0.3
     toe_weight: float = 3.0
     heading_memory: float = 3.0
+    toe_lift_m: float | None = None
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
     leg_hint_swivel_weight: float | None = None
@@ -241,6 +245,8 @@ class PoseConfig:
                 continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
+        if self.toe_lift_m is not None and not (math.isfinite(self.toe_lift_m) and self.toe_lift_m > 0):
+            raise ValueError(f"PoseConfig.toe_lift_m: expected None or > 0 m, got {self.toe_lift_m!r}")
         if self.feet_line_soft_m is not None and not (self.feet_line_soft_m > 0):
             raise ValueError(f"PoseConfig.feet_line_soft_m: expected None or > 0 m, got {self.feet_line_soft_m!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0:
@@ -276,7 +282,10 @@ class PoseConfig:
 #: centroid is not a nod), cuffs off their expected distance from the blob are dropped,
 #: and the arms' swivel is pulled a quarter of the way to the one the cuff measures.
 #: Chosen on the four clips of ``bench/accuracy.py`` and confirmed on six held-out clips
-#: (``bench/ik_replay.py``; the figures are in its docstring).
+#: (``bench/ik_replay.py``; the figures are in its docstring). ``toe_lift_m`` (a swinging
+#: foot's toe cue counts less, half at 4 cm above the other foot) was found on a held-out
+#: clip, the Bandai dataset-1 walk, whose heading swung by 40-70 degrees once a stride; on
+#: the four clips it changes the MPJPE by under 0.01 cm (0.03 and 0.05 m: +0.04, +0.02).
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -284,6 +293,7 @@ IMAGE_SETTINGS: dict = {
     "hint_gate_m": 0.04,
     "hint_swivel_weight": 0.25,
     "leg_hint_swivel_weight": 0.0,
+    "toe_lift_m": 0.08,
 }
 
 
@@ -654,6 +664,9 @@ class PoseStage:
             cues.append(ik.feet_line_forward(lf, rf, axis))
             weights.append(w)
         if hint_rows is not None:
+            # the lower foot's height: a foot well above it is in its swing, where it hangs
+            # from the ankle and points down and back, not where the body faces
+            low = min(lf[2], rf[2]) if _finite(lf) and _finite(rf) else math.nan
             for foot, hint in ((lf, hint_rows[2]), (rf, hint_rows[3])):
                 if _finite(foot) and _finite(hint):
                     toe = (foot[0] - hint[0], foot[1] - hint[1], foot[2] - hint[2])
@@ -665,8 +678,11 @@ class PoseStage:
                     # says little about the heading: weight by its projection's length.
                     along_axis = toe[0] * axis[0] + toe[1] * axis[1] + toe[2] * axis[2]
                     flat = math.sqrt(max(toe[0] ** 2 + toe[1] ** 2 + toe[2] ** 2 - along_axis**2, 0.0))
+                    w = cfg.toe_weight * min(flat / (0.5 * dims.foot), 1.0) ** _TOE_POWER
+                    if cfg.toe_lift_m is not None and foot[2] - low > 0:  # NaN low: no test
+                        w *= max(1.0 - (foot[2] - low) / cfg.toe_lift_m, 0.0)
                     cues.append(toe)
-                    weights.append(cfg.toe_weight * min(flat / (0.5 * dims.foot), 1.0) ** _TOE_POWER)
+                    weights.append(w)
         n_current = len(cues)
         if self._x_prev is not None and cfg.heading_memory > 0:
             cues.append(self._x_prev)
