@@ -494,7 +494,8 @@ def test_calibrate_measures_the_subject_from_a_session() -> None:
     q = _subject_session(rng, truth)
     J = forward_kinematics(q, truth)
     xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
-    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0,
+                                  arm_reach_flexion_rad=0.0)  # half the frames have straight arms
     stage = PoseStage().open(prior, cfg)
     est = stage.calibrate(xyz, hints)
     assert stage.estimate is est and stage.dims == est.dims and stage.prior_dims == prior
@@ -657,7 +658,8 @@ def test_calibrate_takes_the_measured_shoulder_breadth() -> None:
     q = _subject_session(rng, truth)
     J = forward_kinematics(q, truth)
     xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
-    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0,
+                                  arm_reach_flexion_rad=0.0)  # half the frames have straight arms
     y = np.stack([rotation_matrix(r)[:, 1] for r in q[:, 3:6]])
     z = xyz[:, BLOB_INDEX["head"], 2] - SLICE_BELOW_HEAD * 1.70
     slices = stadium_slices(y, 0.12, cfg, prior, z, np.full(len(q), 0.3))
@@ -671,3 +673,23 @@ def test_calibrate_takes_the_measured_shoulder_breadth() -> None:
     assert est.dims.upper_arm != prior.upper_arm  # the arm's length is still fitted
     with pytest.raises(ValueError, match="slices"):
         stage.calibrate(xyz, hints, slices[:-1])
+
+
+def test_arm_reach_flexion_lengthens_the_links_by_the_law_of_cosines() -> None:
+    """Wrists that reach 0.45 m from the shoulder at most: with arm_reach_flexion_rad 0 the
+    arm is 0.45 m long; with 0.4 rad the links are those that span 0.45 m at that flexion."""
+    rng = np.random.default_rng(61)
+    prior = BodyDims.from_height(1.70, ratios="mocap")
+    centre = np.array([0.0, prior.shoulder_half_width, prior.shoulder_height])
+    d = rng.normal(0.0, 1.0, (400, 3))
+    d[:, 2] -= 1.0
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = centre + 0.45 * d
+    reach = [(limb, *(p if limb == 0 else p * (1, -1, 1))) for limb in (0, 1) for p in pts]
+    for flex in (0.0, 0.4):
+        cfg = PoseConfig(estimate_dims=True, fit_sigma_m=1.0, arm_reach_flexion_rad=flex)
+        est = estimate_subject({"reach": reach}, SubjectEstimate.from_prior(prior, cfg), cfg)
+        a, b = est.dims.upper_arm, est.dims.forearm
+        span = math.sqrt(a * a + b * b + 2 * a * b * math.cos(flex))
+        assert span == pytest.approx(0.45, abs=2e-3)
+        assert a / b == pytest.approx(prior.upper_arm / prior.forearm)

@@ -170,6 +170,9 @@ class PoseConfig:
         blob/cuff geometry and the lean are measured).
     fit_sigma_m : m, the prior's standard deviation in that fit (shoulder breadth and
         height, arm length).
+    arm_reach_flexion_rad : rad, the elbow's flexion at the arm's straightest in everyday
+        motion: the fitted reach is the shoulder-wrist distance there, and the arm's links
+        are longer by the law of cosines (0: the reach is the length).
     torso_calib_frames, torso_min_frames : ``estimate_torso_blob``'s frames (see
         :meth:`PoseStage._torso_below_neck`).
     upper_arm_radius : the upper arm's radius over the stature (0.03: 5 cm at 1.70 m),
@@ -207,6 +210,7 @@ class PoseConfig:
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
     fit_sigma_m: float = 0.04
+    arm_reach_flexion_rad: float = 0.0
     estimate_every: int = 15
     torso_calib_frames: int = 300
     torso_min_frames: int = 15
@@ -251,7 +255,7 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.feet_line_soft_m: expected None or > 0 m, got {self.feet_line_soft_m!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0:
             raise ValueError(f"PoseConfig.max_iter: expected an int >= 0, got {self.max_iter!r}")
-        for name in ("upper_arm_radius", "slice_hang_m", "chest_depth"):
+        for name in ("upper_arm_radius", "slice_hang_m", "chest_depth", "arm_reach_flexion_rad"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
@@ -286,6 +290,10 @@ class PoseConfig:
 #: foot's toe cue counts less, half at 4 cm above the other foot) was found on a held-out
 #: clip, the Bandai dataset-1 walk, whose heading swung by 40-70 degrees once a stride; on
 #: the four clips it changes the MPJPE by under 0.01 cm (0.03 and 0.05 m: +0.04, +0.02).
+#: ``arm_reach_flexion_rad`` 0.4 (23 degrees: the links 2 % longer than the reach): the
+#: fitted arms came out short, the hanging arms straight where the real ones bend a little
+#: (chosen on the four clips, ``bench/ik_replay.py``: 1, 2, 3, 4 % gave 4.56, 4.55, 4.54, 4.55
+#: cm against 4.59; held out 4.28, 4.26, 4.26, 4.29 against 4.32).
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -294,6 +302,7 @@ IMAGE_SETTINGS: dict = {
     "hint_swivel_weight": 0.25,
     "leg_hint_swivel_weight": 0.0,
     "toe_lift_m": 0.08,
+    "arm_reach_flexion_rad": 0.4,
 }
 
 
@@ -1036,6 +1045,9 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
         c, arm = fit_reach_sphere(
             pts, np.array([0.0, dims.shoulder_half_width, d.shoulder_height]), arm0, free, np.full(len(free) + 1, s)
         )
+        # the reach is the arm at its straightest usual flexion, a little short of its length
+        a, b, cos_f = d.upper_arm, d.forearm, math.cos(config.arm_reach_flexion_rad)
+        arm *= (a + b) / math.sqrt(a * a + b * b + 2.0 * a * b * cos_f)
         k = min(max(arm / arm0, 0.7), 1.3)
         dims = dataclasses.replace(
             d,
