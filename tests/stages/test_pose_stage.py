@@ -484,18 +484,25 @@ def _subject_session(rng: np.random.Generator, dims: BodyDims, n: int = 240) -> 
     return q
 
 
-def test_calibrate_measures_the_subject_from_a_session() -> None:
-    """A subject with narrower, lower shoulders and shorter arms than the (mocap) prior,
-    cuffs 3 cm up the forearm/shank: the first pass finds the offsets, moves the arms'
-    dimensions towards the truth, and the fit improves on the prior's."""
+def _narrow_subject():
+    """A subject with narrower, lower shoulders and shorter arms than the (mocap) prior, its
+    session (_subject_session), blobs, cuffs 3 cm up the forearm/shank and the settings:
+    (prior, truth, q, J, xyz, hints, cfg)."""
     rng = np.random.default_rng(42)
     prior = BodyDims.from_height(1.70, ratios="mocap")
     truth = dataclasses.replace(prior, shoulder_half_width=0.12, shoulder_height=0.44, upper_arm=0.25, forearm=0.19)
     q = _subject_session(rng, truth)
     J = forward_kinematics(q, truth)
-    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
     cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0,
-                                  arm_reach_flexion_rad=0.0)  # half the frames have straight arms
+                                arm_reach_flexion_rad=0.0)  # half the frames have straight arms
+    return prior, truth, q, J, blob_centres(J), cuff_hints(J, 0.03, 0.03), cfg
+
+
+def test_calibrate_measures_the_subject_from_a_session() -> None:
+    """A subject with narrower, lower shoulders and shorter arms than the (mocap) prior,
+    cuffs 3 cm up the forearm/shank: the first pass finds the offsets, moves the arms'
+    dimensions towards the truth, and the fit improves on the prior's."""
+    prior, truth, q, J, xyz, hints, cfg = _narrow_subject()
     stage = PoseStage().open(prior, cfg)
     est = stage.calibrate(xyz, hints)
     assert stage.estimate is est and stage.dims == est.dims and stage.prior_dims == prior
@@ -652,14 +659,7 @@ def test_calibrate_takes_the_measured_shoulder_breadth() -> None:
     """The session of test_calibrate_measures_the_subject_from_a_session with slices of
     its true shoulders (two perpendicular views per frame): the breadth is the measured
     one, closer to the truth than the reach fit's; the reach still fits the rest."""
-    rng = np.random.default_rng(42)
-    prior = BodyDims.from_height(1.70, ratios="mocap")
-    truth = dataclasses.replace(prior, shoulder_half_width=0.12, shoulder_height=0.44, upper_arm=0.25, forearm=0.19)
-    q = _subject_session(rng, truth)
-    J = forward_kinematics(q, truth)
-    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
-    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", hint_swivel_weight=0.0,
-                                  arm_reach_flexion_rad=0.0)  # half the frames have straight arms
+    prior, truth, q, J, xyz, hints, cfg = _narrow_subject()
     y = np.stack([rotation_matrix(r)[:, 1] for r in q[:, 3:6]])
     z = xyz[:, BLOB_INDEX["head"], 2] - SLICE_BELOW_HEAD * 1.70
     slices = stadium_slices(y, 0.12, cfg, prior, z, np.full(len(q), 0.3))
