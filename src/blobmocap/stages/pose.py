@@ -10,7 +10,8 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    the feet line's normal with the left foot on the left (``feet_line_weight``,
    down-weighted when the feet are far apart, as in a stride, where the feet line runs
    *along* the heading: ``feet_line_soft_m``), each foot's ``foot blob - ankle hint``
-   direction (feet point forward, ``toe_weight``) and the previous frame's heading
+   direction (feet point forward, ``toe_weight``; less as a foot rises above the other in
+   its swing, ``toe_lift_m``) and the previous frame's heading
    (``heading_memory``, a low-pass). Pelvis = torso blob - (neck_height - below) along the
    axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
    (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
@@ -497,7 +498,8 @@ class PoseStage:
             if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
                 raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
         if self.config.estimate_dims:
-            # Pass 1: cuff offsets, blob distances and the head's lean (prior dimensions).
+            # Pass 1: cuff offsets, blob distances and the head's lean (prior dimensions),
+            # and the wrists' heights, which say when the arms hang below the slices.
             self._reset_state()
             self._reset_estimation()
             self._est_limit = xyz.shape[0] + 1  # no warm-up limit: every frame counts
