@@ -29,7 +29,7 @@ runner's before) or ``joints`` (``BodyDims.from_joints(truth)``, an oracle);
 two passes), ``online`` (the stage estimates over its first frames) or ``none``. With
 ``session``, the shoulder-level slices the runner wrote (``output/slices.csv``) are passed
 to ``calibrate`` as the runner passes them (``--no-slices``: not; the ``--steps`` rows
-before step 7 go without them).
+before step 7, and the online, leave-one-out and oracle rows, go without them).
 
 ``--steps`` prints the table of what each step bought (each row adds one thing):
 
@@ -265,6 +265,8 @@ def _header() -> str:
     return f"{'session':34s} {'frm':>5s} {'MPJPE':>6s} " + " ".join(f"{g + ' (max)':>13s}" for g, _ in GROUPS)
 
 
+#: for_images without its two latest settings (steps 8 and 9)
+_BEFORE_8 = {"toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
 #: ``--steps``: (label, settings); each row adds one thing to the one before.
 STEPS: tuple[tuple[str, dict], ...] = (
     ("0 shipped: Drillis ratios, cuffs as the joints", {"config": "plain", "dims": "drillis", "estimate": "none"}),
@@ -276,11 +278,15 @@ STEPS: tuple[tuple[str, dict], ...] = (
      {"config": "plain", "estimate": "session", "set": {"fit_reach": False, "hint_gate_m": 0.04, "neck": "lean"}}),
     ("5 + shoulders, arm length from the wrists' reach",
      {"config": "plain", "estimate": "session", "set": {"hint_gate_m": 0.04, "neck": "lean"}}),
-    ("6 + arm swivel 1/4 to the cuff's (for_images)", {"config": "images", "estimate": "session"}),
-    ("7 + shoulders' breadth from the shoulder-level slices", {"config": "images", "estimate": "session", "slices": True}),
-    ("6, online (no first pass)", {"config": "images", "estimate": "online"}),
-    ("6, leave-one-skeleton-out ratios", {"config": "images", "estimate": "session", "loso": True}),
-    ("oracle: 6 with the true skeleton", {"config": "images", "dims": "joints", "estimate": "session",
+    ("6 + arm swivel 1/4 to the cuff's", {"config": "images", "estimate": "session", "set": _BEFORE_8}),
+    ("7 + shoulders' breadth from the shoulder-level slices",
+     {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_8}),
+    ("8 + a swinging foot's toe cue counts less",
+     {"config": "images", "estimate": "session", "slices": True, "set": {"arm_reach_flexion_rad": 0.0}}),
+    ("9 + arm links 2 % beyond the reach (for_images)", {"config": "images", "estimate": "session", "slices": True}),
+    ("9, online (no first pass, so no slices)", {"config": "images", "estimate": "online"}),
+    ("9, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
+    ("oracle: 9 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
                                           "set": {"fit_reach": False}}),
 )
 
