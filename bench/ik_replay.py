@@ -40,27 +40,29 @@ before step 7, and the online, leave-one-out and oracle rows, go without them).
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --truth-blobs --noise-cm 1 --hint-offset-cm 3
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --set hint_gate_m=0.03 --show-dims --per-joint
 
-Measured (pooled; MPJPE and medians in cm; the 4 clips of bench/accuracy.py, 8 s, seed 0,
-693 frames; held out: Bandai dataset-1 call and bow, dataset-2 walk and wave-right-hand,
-CMU 01_01 and 131_01, 8 s or the whole clip, 1216 frames; two more held-out clips, Bandai
-dataset-1 walk and run, are left out there: the perception swaps their hands (and, in the
-run, feet) in 100 % of the frames, so nothing the IK does matters for them):
+Measured at commit 33a7ccb (pooled; MPJPE and medians in cm, mean of left and right; the 4
+clips of bench/accuracy.py, 8 s, seed 0, 693 frames; held out: the 8 clips of
+``bench/accuracy.py --held-out``, 1483 frames, processed by the same commit):
 
-    step                                                  accuracy clips      held out
-                                                          MPJPE wrist elbow   MPJPE wrist elbow
-    0 shipped (Drillis ratios, cuffs taken as the joints)  8.92  3.67 12.04    8.74  3.57 12.20
-    1 + ratios of real mocap skeletons                      8.58  3.92  6.90    8.16  4.04  5.88
-    2 + cuff offset and blob distances from the session     8.26  3.23  7.03    7.93  3.51  6.05
-    3 + cuff gate 4 cm                                      8.18  2.83  7.01    7.89  3.39  6.05
-    4 + body axis from the measured head lean               7.01  2.84  7.82    6.35  3.71  7.09
-    5 + shoulders and arm length from the wrists' reach     6.56  2.63  6.38    6.14  2.66  6.33
-    6 + arm swivel 1/4 towards the cuff's (for_images)      6.48  2.63  5.43    6.04  2.66  5.79
+    step                                                 accuracy clips       held out
+                                                         MPJPE wrist elbow   MPJPE wrist elbow
+    0 shipped: Drillis ratios, cuffs as the joints        6.90  3.22 11.38    8.29  2.60 12.92
+    1 + ratios of real mocap skeletons                    6.21  3.60  5.96    6.93  2.91  6.05
+    2 + cuff offset, blob distances from the session      5.71  2.75  6.00    6.43  2.33  5.80
+    3 + cuff gate 4 cm                                    5.70  2.73  6.01    6.41  2.33  5.79
+    4 + body axis from the measured head lean             5.23  2.71  6.90    5.21  2.49  5.96
+    5 + shoulders, arm length from the wrists' reach      4.80  2.20  5.40    4.96  1.62  5.40
+    6 + arm swivel 1/4 to the cuff's                      4.73  2.20  4.78    4.87  1.62  4.86
+    7 + shoulders' breadth from shoulder-level slices 4.59  2.19  4.65    4.50  1.65  4.73
+    8 + a swinging foot's toe cue counts less             4.59  2.24  4.61    4.32  1.64  4.74
+    9 + arm links 2 % beyond the reach (for_images)       4.55  2.12  4.53    4.26  1.48  4.19
 
 (``--steps`` prints all columns, ankles, knees, shoulders and hips too.) Decisions were made
-on the accuracy clips and checked on the held-out ones. Every step lowers the MPJPE on
-both; some columns get worse at a step: 1 the wrists, ankles and hips (the shorter,
-real-skeleton limbs meet goals still placed as if the cuffs were the joints), 4 the
-elbows (the corrected trunk moves the prior shoulders; step 5 refits them).
+on the accuracy clips and checked on the held-out ones, except step 8, found on a
+held-out clip (the Bandai dataset-1 walk). Some columns get worse at a step: 1 the
+wrists, ankles and hips (the shorter, real-skeleton limbs meet goals still placed as if
+the cuffs were the joints), 4 the elbows (the corrected trunk moves the prior shoulders;
+step 5 refits them).
 
 Exit code 0, or 2 on bad arguments / unreadable sessions.
 """
