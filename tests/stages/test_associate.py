@@ -38,6 +38,23 @@ CUFFS = {  # wrists (hands) and trouser hems (feet): behind (-x) and above each 
 DISTRACTOR = np.array([1.6, 1.4, 0.6])  # skin-coloured thing out of the hands' reach
 
 
+def seen_views(rig, seen_by: dict, cuff_offset, kind: str) -> list:
+    """One view per camera whose only hand (``kind="hands"``) or foot (``"feet"``)
+    candidates are the points ``seen_by[v]`` (m world; 60 px each), unlabelled, with cuff
+    points ``cuff_offset`` (m) away; no blobs."""
+    views = []
+    for v, cam in enumerate(rig):
+        blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
+                        np.zeros(len(BLOBS)))
+        pts = np.array(seen_by[v])
+        n = len(pts)
+        cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + cuff_offset),
+                          np.full(n, 12, np.int64), np.full(n, -1, np.int64))
+        hands, feet = (cand, Candidates.empty()) if kind == "hands" else (Candidates.empty(), cand)
+        views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, hands, feet))
+    return views
+
+
 def make_views(rig, rng, *, label_mode="shuffled", drop_view=None, empty_view=None, points=None, cuffs=None):
     """Tracked2D per camera with hand and foot candidates projected from POINTS and
     CUFFS (or ``points`` / ``cuffs``, dicts of the same form)."""
@@ -153,15 +170,7 @@ def test_feet_sharing_regions_give_two_points(rig4, kernel):
     feet = {LF: np.array([0.05, 0.07, 0.05]), RF: np.array([-0.03, -0.045, 0.05])}
     mid = (feet[LF] + feet[RF]) / 2
     seen_by = {0: [feet[LF]], 1: [feet[RF]], 2: [feet[LF], feet[RF]], 3: [mid]}
-    views = []
-    for v, cam in enumerate(rig4):
-        blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
-                        np.zeros(len(BLOBS)))
-        pts = np.array(seen_by[v])
-        n = len(pts)
-        cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.09, 0.0, 0.08]),
-                          np.full(n, 12, np.int64), np.full(n, -1, np.int64))
-        views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, Candidates.empty(), cand))
+    views = seen_views(rig4, seen_by, [-0.09, 0.0, 0.08], "feet")
     out = Associate().open(list(rig4), config=AssociateConfig(kernel=kernel)).process(views, TORSO, None)
     got = {tuple(np.round(out.blobs[2].uv[b], 6)) for b in (LF, RF)}
     want = {tuple(np.round(rig4[2].project(feet[b])[0], 6)) for b in (LF, RF)}
@@ -228,7 +237,7 @@ def _pair(rig):
 
     fast = Associate().open(list(rig), config=AssociateConfig(kernel="numba"))
     ref = Associate().open(list(rig), config=AssociateConfig(kernel="numpy"))
-    assert fast._k is not None and ref._k is None
+    assert fast._ak is not None and ref._ak is None
     return fast, ref
 
 
@@ -331,15 +340,7 @@ def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
         rf = lf + np.array([-0.08, -0.115, 0.0]) * rng.uniform(0.6, 1.6)
         mid = (lf + rf) / 2
         seen_by = {0: [lf], 1: [rf], 2: [lf, rf], 3: [mid]}
-        views = []
-        for v, cam in enumerate(rig4):
-            blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
-                            np.zeros(len(BLOBS)))
-            pts = np.array(seen_by[v])
-            n = len(pts)
-            cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.09, 0.0, 0.08]),
-                              np.full(n, 12, np.int64), np.full(n, -1, np.int64))
-            views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, Candidates.empty(), cand))
+        views = seen_views(rig4, seen_by, [-0.09, 0.0, 0.08], "feet")
         fast, ref = _pair(rig4)
         _assert_same(fast.process(views, TORSO, None), ref.process(views, TORSO, None))
 
@@ -354,15 +355,7 @@ def test_kernel_agrees_with_numpy_on_hands_lost_in_some_views(rig4):
         lh = np.array([0.05, 0.20, 1.65]) + rng.normal(size=3) * [0.05, 0.03, 0.03]
         rh = lh + np.array([0.0, -0.40, 0.0]) * rng.uniform(0.5, 1.2)
         seen_by = {0: [lh], 1: [rh], 2: [lh], 3: [lh, rh]}
-        views = []
-        for v, cam in enumerate(rig4):
-            blobs = Blobs2D(3, 100_000, cam.name, np.full((len(BLOBS), 2), np.nan), np.zeros(len(BLOBS), np.int64),
-                            np.zeros(len(BLOBS)))
-            pts = np.array(seen_by[v])
-            n = len(pts)
-            cand = Candidates(cam.project(pts), np.full(n, 60, np.int64), cam.project(pts + [-0.03, 0.0, -0.06]),
-                              np.full(n, 12, np.int64), np.full(n, -1, np.int64))
-            views.append(Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None, cand, Candidates.empty()))
+        views = seen_views(rig4, seen_by, [-0.03, 0.0, -0.06], "hands")
         fast, ref = _pair(rig4)
         a = fast.process(views, TORSO, None)
         _assert_same(a, ref.process(views, TORSO, None))

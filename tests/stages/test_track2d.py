@@ -561,8 +561,7 @@ def test_kernels_compile_without_a_writable_cache(tmp_path):
 
 
 def test_associate_kernels_agree_with_numpy(rendered):
-    """Associate's numba path (stages/_kernels.ray_hypotheses, support_points and
-    stages/_associate_kernels; the default) against AssociateConfig(kernel="numpy"),
+    """Associate's numba path (stages/_associate_kernels; the default) against AssociateConfig(kernel="numpy"),
     frame by frame through the offline pipeline: the same decisions, the 3-D points and
     the facing within 1e-9 (the last bits of the geometry may differ)."""
     from blobmocap.body.model import BodyDims
@@ -571,7 +570,7 @@ def test_associate_kernels_agree_with_numpy(rendered):
 
     rig, lut, backgrounds, frames = rendered
     pipe = FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(1.70), 1.70)
-    assert pipe.associate._k is not None
+    assert pipe.associate._ak is not None  # the numba path
     ref = Associate().open(list(rig), 1.70, AssociateConfig(kernel="numpy"))
     fast = pipe.associate.process
     seen = []

@@ -345,6 +345,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     all_joints = []
     kept_b3, kept_hints, kept_rects, kept_blobs2d, kept_slices = [], [], [], [], []
     no_slice = np.full((len(rig), 4), np.nan)
+    cams = list(rig)
     try:
         # Pass 1: perception. Every frame's 2-D and 3-D blobs are written as they come.
         iters = [iter_frames(p) for p in sources]
@@ -367,8 +368,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             # SLICE_EVERY-th frame is plenty for a statistic over the session)
             sl = no_slice
             if f % SLICE_EVERY == 0:
-                sl = shoulder_slice(images, list(rig), lut, b3.xyz[BLOB_INDEX["head"]], b3.xyz[BLOB_INDEX["torso"]], height)
-                for c, row in zip(rig, sl):
+                sl = shoulder_slice(images, cams, lut, b3.xyz[BLOB_INDEX["head"]], b3.xyz[BLOB_INDEX["torso"]], height)
+                for c, row in zip(cams, sl):
                     if np.isfinite(row[2]):
                         ws.write([f, c.name, *row])
             kept_slices.append(sl)

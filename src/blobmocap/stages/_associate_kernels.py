@@ -1,11 +1,11 @@
 """Numba kernels of the association (stages/associate.py): the candidates' rays, the
-projections of the hypotheses, the shared pair and the facing, on padded camera-first
-arrays, so that a frame costs a handful of compiled calls instead of some two hundred
-numpy / OpenCV calls on arrays of a few numbers (where their per-call overhead is the
-whole cost). The hypotheses and the greedy support stay in stages/_kernels.py
-(ray_hypotheses, support_points), called between these from Python: a kernel calling
-into another module's cached kernel would not be recompiled when that module changes
-(numba's cache only watches the caller's own file).
+projections of the hypotheses, the hypotheses and their greedy support (ray_hypotheses,
+support_points), the shared pair and the facing, on padded camera-first arrays, so that a
+frame costs a handful of compiled calls instead of some two hundred numpy / OpenCV calls
+on arrays of a few numbers (where their per-call overhead is the whole cost). All of the
+association's compiled code is in this file: numba's cache only watches a kernel's own
+file, so a kernel calling into another module's would not be recompiled when that
+module changes.
 
 Layout: a kind's candidates (hands or feet) of every camera, camera first and padded:
 ``uv``, ``cuff_uv`` (C, K, 2) px (NaN padding), ``ncand`` (C,) the number in each view
@@ -178,9 +178,7 @@ def project_hypotheses(X, Rs, ts, Ks, dists):
 @_helper
 def _lsq_rows(O, Dr, sel, n):
     """associate._lsq_point of the rays sel[:n] of (O, Dr): the same normal equations,
-    solved by Cramer's rule, in the same order. NaN when they do not fix a point. (The
-    same as _kernels._lsq_point, kept here: compiled code is not shared across kernel
-    files, see stages/_numba.py.)"""
+    solved by Cramer's rule, in the same order. NaN when they do not fix a point."""
     a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
     for t in range(n):
         r = sel[t]
@@ -455,3 +453,159 @@ def assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, 
             out_cnt[c, blob] = count[c, k]
             cuv[c, cuff, 0], cuv[c, cuff, 1] = cuff_uv[c, k, 0], cuff_uv[c, k, 1]
             ccnt[c, cuff] = cuff_count[c, k]
+
+
+# -- the hypotheses and their support ---------------------------------------------------
+#
+# The same float64 operations in the same order as Associate's numpy path
+# (AssociateConfig(kernel="numpy")): sums of three products left to right, as numpy's
+# reductions over a length-3 axis; first-of-equals argmin. One difference that cannot
+# matter in practice: the numpy path's distance between two refined points
+# (np.linalg.norm, BLAS ddot) may differ in the last bit from the sum here; it is
+# compared with min_sep_m only.
+
+
+@_jit
+def ray_hypotheses(view, o, d, pair_m, pred, torso, reach):
+    """Associate._hypotheses: the midpoints of every pair of rays from two views that
+    pass within ``pair_m`` (closest points in front of both cameras), in pair order, then
+    the finite rows of ``pred`` ((P, 3), P may be 0), minus the points under the floor
+    (z < -0.1 m) and, when ``torso`` (3,) is finite, farther than ``reach`` from it.
+
+    view : (N,) int64; o, d : (N, 3) float64 ray origins and unit directions (NaN rows:
+    no ray). Returns (H, 3) float64 m.
+    """
+    n = view.shape[0]
+    X = np.empty((n * (n - 1) // 2 + pred.shape[0], 3))
+    m = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            if view[i] == view[j]:
+                continue
+            w0 = o[i, 0] - o[j, 0]
+            w1 = o[i, 1] - o[j, 1]
+            w2 = o[i, 2] - o[j, 2]
+            b = d[i, 0] * d[j, 0] + d[i, 1] * d[j, 1] + d[i, 2] * d[j, 2]
+            den = 1 - b * b
+            dwi = d[i, 0] * w0 + d[i, 1] * w1 + d[i, 2] * w2
+            dwj = d[j, 0] * w0 + d[j, 1] * w1 + d[j, 2] * w2
+            t1 = (b * dwj - dwi) / den
+            t2 = (dwj - b * dwi) / den
+            p10 = o[i, 0] + t1 * d[i, 0]
+            p11 = o[i, 1] + t1 * d[i, 1]
+            p12 = o[i, 2] + t1 * d[i, 2]
+            p20 = o[j, 0] + t2 * d[j, 0]
+            p21 = o[j, 1] + t2 * d[j, 1]
+            p22 = o[j, 2] + t2 * d[j, 2]
+            gap = math.sqrt((p10 - p20) ** 2 + (p11 - p21) ** 2 + (p12 - p22) ** 2)
+            # parallel rays, rays meeting behind a camera and NaN rays (every comparison
+            # False) give no hypothesis
+            if den >= 1e-9 and t1 > 0 and t2 > 0 and gap < pair_m:
+                X[m, 0] = (p10 + p20) / 2
+                X[m, 1] = (p11 + p21) / 2
+                X[m, 2] = (p12 + p22) / 2
+                m += 1
+    for i in range(pred.shape[0]):
+        if math.isfinite(pred[i, 0]) and math.isfinite(pred[i, 1]) and math.isfinite(pred[i, 2]):
+            X[m, 0], X[m, 1], X[m, 2] = pred[i, 0], pred[i, 1], pred[i, 2]
+            m += 1
+    use_torso = math.isfinite(torso[0]) and math.isfinite(torso[1]) and math.isfinite(torso[2])
+    k = 0
+    for i in range(m):
+        if X[i, 2] < -0.1:
+            continue
+        if use_torso and math.sqrt((X[i, 0] - torso[0]) ** 2 + (X[i, 1] - torso[1]) ** 2
+                                   + (X[i, 2] - torso[2]) ** 2) > reach:
+            continue
+        X[k, 0], X[k, 1], X[k, 2] = X[i, 0], X[i, 1], X[i, 2]
+        k += 1
+    out = np.empty((k, 3))
+    for i in range(k):
+        out[i, 0], out[i, 1], out[i, 2] = X[i, 0], X[i, 1], X[i, 2]
+    return out
+
+
+@_jit
+def support_points(P, cand_uv, ncand, X, support_px, min_sep, o, d, rows):
+    """Associate._find after the projections: up to two points with their supporting
+    candidates.
+
+    P : (V, H, 2) px projections of the H hypotheses X (H, 3) into V views (NaN: behind
+    the camera; Associate passes every camera, and a view with ncand 0 supports nothing);
+    cand_uv : (V, K, 2) px those views' candidates (ncand (V,) of them each); o, d : the
+    rays, rows (V, K) int64 each candidate's row in them. Returns (points (2, 3) m, support (2, V) int64 candidate index or -1, count).
+    """
+    V, H = P.shape[0], P.shape[1]
+    K = cand_uv.shape[1]
+    D = np.empty((V, H, K))
+    for i in range(V):
+        for h in range(H):
+            for k in range(K):
+                D[i, h, k] = np.inf
+                if k < ncand[i]:
+                    dx = P[i, h, 0] - cand_uv[i, k, 0]
+                    dy = P[i, h, 1] - cand_uv[i, k, 1]
+                    dd = math.sqrt(dx * dx + dy * dy)
+                    if not math.isnan(dd):
+                        D[i, h, k] = dd
+    points = np.full((2, 3), np.nan)
+    support = np.full((2, V), -1, np.int64)
+    kbest = np.empty((V, H), np.int64)
+    dk = np.empty((V, H))
+    nfound = 0
+    for it in range(2):
+        for i in range(V):
+            for h in range(H):
+                best = 0
+                for k in range(1, K):
+                    if D[i, h, k] < D[i, h, best]:
+                        best = k
+                kbest[i, h] = best
+                dk[i, h] = D[i, h, best]
+        top = -1
+        h_best = -1
+        r_best = np.inf
+        for h in range(H):
+            ns = 0
+            resid = 0.0
+            for i in range(V):
+                if dk[i, h] < support_px:
+                    ns += 1
+                    resid = dk[i, h] if i == 0 else resid + dk[i, h]
+                elif i == 0:
+                    resid = 0.0
+                else:
+                    resid = resid + 0.0
+            if ns < 2:
+                continue
+            if nfound and math.sqrt((X[h, 0] - points[0, 0]) ** 2 + (X[h, 1] - points[0, 1]) ** 2
+                                    + (X[h, 2] - points[0, 2]) ** 2) < min_sep:
+                continue
+            # most supporting views, then the least summed distance, then the first
+            if ns > top or (ns == top and resid < r_best):
+                top, h_best, r_best = ns, h, resid
+        if h_best < 0:
+            break
+        n = 0
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                n += 1
+        sel = np.empty(n, np.int64)
+        n = 0
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                sel[n] = rows[i, kbest[i, h_best]]
+                n += 1
+        Xr = _lsq_rows(o, d, sel, sel.shape[0])
+        if nfound and math.sqrt((Xr[0] - points[0, 0]) ** 2 + (Xr[1] - points[0, 1]) ** 2
+                                + (Xr[2] - points[0, 2]) ** 2) < min_sep:
+            break
+        points[nfound, 0], points[nfound, 1], points[nfound, 2] = Xr[0], Xr[1], Xr[2]
+        for i in range(V):
+            if dk[i, h_best] < support_px:
+                k = kbest[i, h_best]
+                support[nfound, i] = k
+                for h in range(H):
+                    D[i, h, k] = np.inf  # used by this point
+        nfound += 1
+    return points, support, nfound

@@ -73,7 +73,7 @@ class AssociateConfig:
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
-    #: "numba": the frame in compiled kernels (stages/_kernels.py, _associate_kernels.py);
+    #: "numba": the frame in compiled kernels (stages/_associate_kernels.py);
     #: "numpy": the same decisions with numpy and OpenCV (the reference).
     kernel: str = "numba"
     n_min: int = 6
@@ -125,7 +125,7 @@ class Associate:
     - ``kernel="numba"``: the candidates as padded camera-first arrays (see
       :meth:`_padded`), and a frame in a few compiled calls: the rays
       (stages/_associate_kernels.candidate_rays, OpenCV's undistortion written out), the
-      hypotheses and their greedy support (stages/_kernels.ray_hypotheses,
+      hypotheses and their greedy support (stages/_associate_kernels.ray_hypotheses,
       support_points), the projections (_associate_kernels.project_hypotheses, the
       closed formula of cv2.projectPoints), the shared pair, the facing, the left/right
       decision and the outputs (_associate_kernels.shared_pair, facing_from, decide,
@@ -141,17 +141,16 @@ class Associate:
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         self.cams = list(cameras)
         self.cfg = config
-        self._k = self._ak = None
+        self._ak = None
         if config.kernel == "numba":
             try:
-                from blobmocap.stages import _associate_kernels, _kernels  # noqa: PLC0415
+                from blobmocap.stages import _associate_kernels  # noqa: PLC0415
 
-                self._k, self._ak = _kernels, _associate_kernels
-                ak = _associate_kernels
+                self._ak = ak = _associate_kernels
                 if _FLAG_NAMES != {ak.FLAG_INIT: "init:", ak.FLAG_INIT_UNSURE: "init-unsure:", ak.FLAG_FLIP: "flip:"}:
                     raise RuntimeError("Associate: _FLAG_NAMES and _associate_kernels.FLAG_* disagree")
             except ImportError:  # as Track2D: the numpy path
-                self._k = self._ak = None
+                self._ak = None
         self.scale = height_m / 1.70
         self._disagree = 0
         self._facing = np.full(3, np.nan)
@@ -171,7 +170,7 @@ class Associate:
         self._dists = np.array(self._dist, dtype=np.float64).reshape(C, 5)
         self._Rs = np.array(self._R, dtype=np.float64).reshape(C, 3, 3)
         self._ts = np.array(self._t, dtype=np.float64).reshape(C, 3)
-        if self._k is not None and C:
+        if self._ak is not None and C:
             self._warm_up()
         return self
 
@@ -186,11 +185,11 @@ class Associate:
         uv[:2, 0] = self._principal[0]
         view, o, d, cuff_d = self._ak.candidate_rays(uv, uv, n, self._Ks, self._dists, self._Rs, self._centers,
                                                      _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
-        X = self._k.ray_hypotheses(view, o, d, 0.06, np.zeros((2, 3)), _NAN3, 1.0)
+        X = self._ak.ray_hypotheses(view, o, d, 0.06, np.zeros((2, 3)), _NAN3, 1.0)
         X = np.zeros((1, 3)) if len(X) == 0 else X
         P = self._ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
         rows = np.zeros((C, 1), np.int64)
-        pts, sup, nf = self._k.support_points(P, uv, n, X, 10.0, 0.08, o, d, rows)
+        pts, sup, nf = self._ak.support_points(P, uv, n, X, 10.0, 0.08, o, d, rows)
         self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1, False)
         self._ak.facing_from(pts, sup, nf, n, o, cuff_d, 0.15)
         self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, 0, 0.35, 0.06, 0.06, 0.15, 0.1, 15)
@@ -206,7 +205,7 @@ class Associate:
     def process(self, views: Sequence[Tracked2D | None], torso: np.ndarray, pred: np.ndarray | None) -> Associated:
         """views: per camera; torso: (3,) fused torso blob (m, NaN if unknown);
         pred: (B, 3) predicted 3-D blobs for this frame (NaN = unknown) or None."""
-        if self._k is not None:
+        if self._ak is not None:
             return self._process_numba(views, torso, pred)
         return self._process_numpy(views, torso, pred)
 
@@ -295,7 +294,7 @@ class Associate:
 
     def _process_numba(self, views, torso, pred) -> Associated:
         """The compiled path: the same steps as :meth:`_process_numpy` on arrays."""
-        k, ak, cfg = self._k, self._ak, self.cfg
+        ak, cfg = self._ak, self.cfg
         C = len(self.cams)
         flags: list[str] = []
         out_uv, out_cnt, cuv, ccnt, present = self._outputs(views)
@@ -307,13 +306,13 @@ class Associate:
             view, o, d, cuff_d = ak.candidate_rays(uv, cuff_uv, n, self._Ks, self._dists, self._Rs, self._centers,
                                                    _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
             pts, sup, nf = _NAN23, np.full((2, C), -1, np.int64), 0
-            X = k.ray_hypotheses(view, o, d, float(cfg.pair_m), _NO_PRED if pred is None else pred[[a, b]], torso_k,
+            X = ak.ray_hypotheses(view, o, d, float(cfg.pair_m), _NO_PRED if pred is None else pred[[a, b]], torso_k,
                                  float(reach * self.scale))
             if len(X) and np.count_nonzero(n) >= 2:
                 P = ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
                 # each candidate's row in the flat rays: view by view
                 rows = (np.cumsum(n) - n)[:, None] + np.arange(uv.shape[1])
-                pts, sup, nf = k.support_points(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d, rows)
+                pts, sup, nf = ak.support_points(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d, rows)
                 if nf == 1:  # feet may share candidates, hands not (see _shared_pair)
                     ok, pts2, sup2 = ak.shared_pair(P, uv, n, X, float(cfg.support_px), float(cfg.min_sep_m), o, d,
                                                     int(np.count_nonzero(sup[0] >= 0)), name != "feet")
@@ -473,7 +472,7 @@ class Associate:
         return found
 
     def _greedy(self, X, D, views, r) -> list[tuple[np.ndarray, dict[int, int]]]:
-        """The numpy reference of stages/_kernels.support_points: D (V, H, K) px, the
+        """The numpy reference of stages/_associate_kernels.support_points: D (V, H, K) px, the
         distance of each hypothesis' projection to each candidate (inf: padding, or
         behind the camera); modified (candidates used by the first point become inf)."""
         found: list[tuple[np.ndarray, dict[int, int]]] = []
