@@ -6,13 +6,13 @@ read back from ``output/blobs3d.csv`` (the six fused blobs, held ones included, 
 runner passes them) and ``output/cuffs3d.csv`` (the cuff hints), and its joints are
 compared with ``truth/joints3d.csv``: MPJPE over the 12 limb joints and per-joint medians
 (each column: the mean of the left and right medians, the worse in brackets), per
-session and pooled over all frames. With the runner's own settings (``--config plain
---dims drillis --estimate none``) it reproduces ``output/joints3d.csv``: the same MPJPE as
-``bench/accuracy.py`` to 0.01 cm.
+session and pooled over all frames. With the runner's own settings (the defaults) it
+reproduces ``output/joints3d.csv`` (the same joints to 1e-9 m on the twelve clips of
+``bench/accuracy.py`` and ``--held-out``), so its MPJPE is ``bench/accuracy.py``'s.
 
-The runner passes a cuff as NaN where its fusion held it (no rays this frame);
-``cuffs3d.csv`` has no views column, so a held cuff is recognised as a row repeating the
-previous frame's exactly (a fused point never does).
+The runner passes a cuff as NaN where its fusion held it (no rays this frame): a row
+of ``cuffs3d.csv`` whose ``<cuff>_views`` is 0 (in files written before that column, a
+row repeating the previous frame's exactly, which a fused point never does).
 
 ``--truth-blobs`` replaces the perception by the truth: blobs = ``blob_centres`` of the
 true joints (plus ``--noise-cm`` of Gaussian noise per coordinate), hints = the true
@@ -181,15 +181,22 @@ def load_session(root: Path, args) -> Session:
             hints += rng.normal(0.0, args.noise_cm / 100.0, hints.shape)
         return Session(root.name, source, height, truth, blobs, hints, None)
     f_b, blobs, _, _ = _points(out / "blobs3d.csv", BLOBS)
-    f_c, cuffs, _, _ = _points(out / "cuffs3d.csv", CUFFS)
+    f_c, cuffs, c_col, c_data = _points(out / "cuffs3d.csv", CUFFS)
     f_o, joints, _, _ = _points(out / "joints3d.csv", JOINTS) if (out / "joints3d.csv").exists() else (f_b, None, 0, 0)
     frames = f_b
     if not (np.array_equal(f_b, f_t) and np.array_equal(f_c, f_t)):
         frames = np.intersect1d(np.intersect1d(f_b, f_c), f_t)
         truth = truth[np.isin(f_t, frames)]
         blobs, cuffs = blobs[np.isin(f_b, frames)], cuffs[np.isin(f_c, frames)]
+        c_data = c_data[np.isin(f_c, frames)]
         joints = joints[np.isin(f_o, frames)] if joints is not None else None
-    cuffs = np.where(held_repeats(cuffs)[..., None], np.nan, cuffs)
+    # the runner's hints: the cuff points, NaN where held (no view made them); files
+    # written before the views columns: a point repeating the previous frame's is held
+    if all(f"{c}_views" in c_col for c in CUFFS):
+        held = np.stack([c_data[:, c_col[f"{c}_views"]] == 0 for c in CUFFS], axis=1)
+    else:
+        held = held_repeats(cuffs)
+    cuffs = np.where(held[..., None], np.nan, cuffs)
     slices = load_slices(out / "slices.csv", frames)
     return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices)
 
@@ -240,7 +247,7 @@ def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, B
     joints = np.empty_like(s.truth)
     t0 = time.perf_counter()
     for f in range(len(s.blobs)):
-        stage.solve(s.blobs[f], None if s.hints is None else s.hints[f])
+        stage.solve(s.blobs[f], None if s.hints is None else s.hints[f], frame=f)
         joints[f] = stage.last_joints()
     dt = (time.perf_counter() - t0) / max(len(s.blobs), 1)
     used = stage.dims
@@ -267,8 +274,9 @@ def _header() -> str:
     return f"{'session':34s} {'frm':>5s} {'MPJPE':>6s} " + " ".join(f"{g + ' (max)':>13s}" for g, _ in GROUPS)
 
 
-#: for_images without its two latest settings (steps 8 and 9)
-_BEFORE_8 = {"toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
+#: for_images without its latest setting (step 10), and without its three latest (steps 8-10)
+_BEFORE_10 = {"heading_smooth_frames": None}
+_BEFORE_8 = {**_BEFORE_10, "toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
 #: ``--steps``: (label, settings); each row adds one thing to the one before.
 STEPS: tuple[tuple[str, dict], ...] = (
     ("0 shipped: Drillis ratios, cuffs as the joints", {"config": "plain", "dims": "drillis", "estimate": "none"}),
@@ -284,11 +292,13 @@ STEPS: tuple[tuple[str, dict], ...] = (
     ("7 + shoulders' breadth from the shoulder-level slices",
      {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_8}),
     ("8 + a swinging foot's toe cue counts less",
-     {"config": "images", "estimate": "session", "slices": True, "set": {"arm_reach_flexion_rad": 0.0}}),
-    ("9 + arm links 2 % beyond the reach (for_images)", {"config": "images", "estimate": "session", "slices": True}),
-    ("9, online (no first pass, so no slices)", {"config": "images", "estimate": "online"}),
-    ("9, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
-    ("oracle: 9 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
+     {"config": "images", "estimate": "session", "slices": True, "set": {**_BEFORE_10, "arm_reach_flexion_rad": 0.0}}),
+    ("9 + arm links 2 % beyond the reach",
+     {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_10}),
+    ("10 + heading smoothed over time (for_images)", {"config": "images", "estimate": "session", "slices": True}),
+    ("10, online (no first pass: no slices, no smoothing)", {"config": "images", "estimate": "online"}),
+    ("10, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
+    ("oracle: 10 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
                                           "set": {"fit_reach": False}}),
 )
 

@@ -406,6 +406,45 @@ def test_a_lost_hand_next_to_the_other_is_reported_merged_with_it():
     assert merge_lost_hand(seen)[1] == ()
 
 
+def test_a_hand_found_at_the_head_counts_only_where_it_was_tracked():
+    """clear_of_head: skin next to the head (the neck, a part of the face) taken for a
+    hidden hand is dropped (rays, cuffs and point) unless the hand was fused there in
+    the previous frame (a hand brought to the face); other hands are untouched."""
+    from blobmocap.stages.associate import Associated, clear_of_head
+    from blobmocap.types import Blobs3D
+
+    C, B = 3, len(BLOBS)
+    uv = np.full((C, B, 2), 100.0)
+    count = np.full((C, B), 50, np.int64)
+    rel = np.full((C, B), 0.9)
+    cuv, ccnt = np.full((C, 4, 2), 90.0), np.full((C, 4), 8, np.int64)
+    points = np.array([[0.02, 0.05, 1.48], [0.30, -0.40, 1.00], [0.0, 0.1, 0.05], [0.0, -0.1, 0.05]])
+    blobs = [Blobs2D(5, 0, f"cam{v}", uv[v], count[v], rel[v], ()) for v in range(C)]
+    assoc = Associated(blobs, cuv, ccnt, np.array([1.0, 0.0, 0.0]), (), uv, count, rel, points)
+    head = np.array([0.0, 0.0, 1.58])  # the left hand's point 11 cm below the head blob
+    prev_xyz = np.zeros((B, 3))
+    prev_xyz[LH] = [0.10, 0.30, 1.00]  # last seen at the hip
+    lost = Blobs3D(4, 0, prev_xyz, np.array([4, 4, 0, 4, 4, 4]), np.array([0, 0, 1, 0, 0, 0], bool))
+    out, flags = clear_of_head(assoc, head, lost)
+    assert flags == ("at_head:left_hand",)
+    assert np.all(np.isnan(out.uv[:, LH])) and np.all(out.count[:, LH] == 0) and np.all(out.reliability[:, LH] == 0)
+    assert np.all(np.isnan(out.cuffs_uv[:, 0])) and np.all(out.cuffs_count[:, 0] == 0) and np.all(np.isnan(out.points[0]))
+    assert all(np.all(np.isnan(b.uv[LH])) and b.count[LH] == 0 for b in out.blobs)
+    np.testing.assert_array_equal(out.uv[:, RH], uv[:, RH])  # the other hand stays
+    np.testing.assert_array_equal(out.cuffs_uv[:, 1], cuv[:, 1])
+    assert np.all(assoc.uv[:, LH] == 100.0)  # the input is not modified
+    # tracked there: fused 3 cm away in the previous frame
+    near = prev_xyz.copy()
+    near[LH] = points[0] + [0.0, 0.03, 0.0]
+    kept, flags = clear_of_head(assoc, head, Blobs3D(4, 0, near, np.full(B, 4), np.zeros(B, bool)))
+    assert flags == () and kept is assoc
+    # 20 cm from the head, or no head: kept
+    assert clear_of_head(assoc, head + [0.0, 0.0, 0.10], lost) == (assoc, ())
+    assert clear_of_head(assoc, np.full(3, np.nan), lost) == (assoc, ())
+    # the threshold scales with the subject's height
+    assert clear_of_head(assoc, head, lost, height_m=1.0)[1] == ()
+
+
 def _feet_frame(f, left, right, views_l, views_r):
     from blobmocap.types import Blobs3D
 

@@ -693,3 +693,75 @@ def test_arm_reach_flexion_lengthens_the_links_by_the_law_of_cosines() -> None:
         span = math.sqrt(a * a + b * b + 2 * a * b * math.cos(flex))
         assert span == pytest.approx(0.45, abs=2e-3)
         assert a / b == pytest.approx(prior.upper_arm / prior.forearm)
+
+
+# -- the offline heading smoother (PoseConfig.heading_smooth_frames) -------------------------
+from blobmocap.stages.pose import smooth_directions  # noqa: E402
+
+
+def test_smooth_directions_averages_unit_vectors_and_bridges_gaps() -> None:
+    rng = np.random.default_rng(60)
+    n = 200
+    angle = 0.02 * np.arange(n)  # a steady turn
+    truth = np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], axis=1)
+    noisy = truth + rng.normal(0.0, 0.15, truth.shape)  # ~8 degrees of noise per frame
+    noisy[50:55] = np.nan  # frames without a heading of their own
+    out = smooth_directions(noisy, 8.0)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-12)
+    err = lambda x: np.degrees(np.arccos(np.clip((x * truth).sum(1), -1, 1)))  # noqa: E731
+    raw = err(noisy / np.linalg.norm(noisy, axis=1, keepdims=True))
+    assert np.median(err(out)) < 0.35 * np.nanmedian(raw)
+    assert err(out)[50:55].max() < 3.0  # the gap takes its neighbours' heading
+    # a constant direction stays; nothing known gives NaN
+    np.testing.assert_allclose(smooth_directions(np.tile([0.0, 1.0, 0.0], (10, 1)), 3.0), np.tile([0.0, 1.0, 0.0], (10, 1)))
+    assert np.all(np.isnan(smooth_directions(np.full((10, 3), np.nan), 3.0)))
+
+
+def test_calibrate_smooths_the_heading_over_time() -> None:
+    """A slowly turning subject whose foot blobs and cuffs carry 1.5 cm of noise (the
+    heading's cues: feet line and toes): with heading_smooth_frames each frame gets the
+    centred average of the headings around it, nearer the truth than its own; a frame
+    solved without its index, or outside the session, keeps the per-frame heading."""
+    rng = np.random.default_rng(61)
+    q = _subject_session(rng, DIMS)
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
+    feet = [BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]]
+    xyz[:, feet] += rng.normal(0.0, 0.015, (len(q), 2, 3))
+    hints[:, 2:] += rng.normal(0.0, 0.015, (len(q), 2, 3))
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length")
+    assert cfg.heading_smooth_frames == 8.0
+
+    def heading_error(stage: PoseStage, frames: bool = True) -> np.ndarray:
+        out = []
+        for f in range(len(q)):
+            dofs, _ = stage.solve(xyz[f], hints[f], frame=f if frames else None)
+            x, x_true = rotation_matrix(dofs[3:6])[:2, 0], rotation_matrix(q[f, 3:6])[:2, 0]
+            out.append(abs(math.atan2(x[0] * x_true[1] - x[1] * x_true[0], x @ x_true)))
+        return np.degrees(np.array(out))
+
+    smoothed = PoseStage().open(DIMS, cfg)
+    smoothed.calibrate(xyz, hints)
+    plain = PoseStage().open(DIMS, dataclasses.replace(cfg, heading_smooth_frames=None))
+    plain.calibrate(xyz, hints)
+    err_smooth, err_plain = heading_error(smoothed), heading_error(plain)
+    assert np.mean(err_smooth) < 0.7 * np.mean(err_plain)  # observed 0.4
+    smoothed.calibrate(xyz, hints)
+    np.testing.assert_allclose(heading_error(smoothed, frames=False), err_plain, atol=1e-9)
+    # process() takes the frame from the Blobs3D; a frame past the session: per-frame cues
+    smoothed.calibrate(xyz, hints)
+    assert smoothed.process(blobs3d(xyz[0], 0), hints[0]).frame == 0
+    smoothed.calibrate(xyz, hints)
+    d_far, _ = smoothed.solve(xyz[0], hints[0], frame=len(q) + 5)
+    plain.calibrate(xyz, hints)
+    d_plain, _ = plain.solve(xyz[0], hints[0])
+    np.testing.assert_allclose(d_far, d_plain, atol=1e-12)
+    # a frame without a root (no torso blob) keeps the frames and their headings aligned
+    gap = xyz.copy()
+    gap[100, BLOB_INDEX["torso"]] = np.nan
+    smoothed.calibrate(gap, hints)
+    assert smoothed._heading_plan.shape == (len(q), 3)
+    assert np.mean(heading_error(smoothed)) < 0.7 * np.mean(err_plain)
+    with pytest.raises(ValueError, match="heading_smooth_frames"):
+        PoseConfig(heading_smooth_frames=0.0)

@@ -152,7 +152,7 @@ class FramePipeline:
         self.trackers = [Track2D().open(c.name, c.size, lut, backgrounds[c.name], tcfg) for c in rig]
         self.height_m = height_m
         self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=kernel))
-        self.fuse_labels = Fuse3D().open(list(rig), Fuse3DConfig(kernel=kernel))  # the torso, as each view labels it
+        self.fuse_labels = Fuse3D().open(list(rig), Fuse3DConfig(kernel=kernel))  # torso and head, as the views label them
         # the six blobs and the four cuff points, each the least-squares point of its rays
         # (the seed's eq. 4 puts the point on the most reliable ray, i.e. the view with
         # the most pixels; for a cuff that is often the view whose ring also caught the
@@ -207,19 +207,24 @@ class FramePipeline:
     def perceive(self, frame: int, t_us: int, images: list) -> "Perceived":
         """Everything before the IK: 2-D tracking, association, 3-D fusion."""
         from blobmocap.geometry.rays import reliability  # noqa: PLC0415
-        from blobmocap.stages.associate import merge_lost_hand  # noqa: PLC0415
+        from blobmocap.stages.associate import clear_of_head, merge_lost_hand  # noqa: PLC0415
 
         pred = self._prediction()
         priors = self._priors(pred)
         views = [tr.process(frame, t_us, img, pr) for tr, img, pr in zip(self.trackers, images, priors)]
         flags: list[str] = [fl for v in views for fl in v.blobs.flags]
-        # the torso as the views label it: the association's reach test needs it. (The
-        # fusions take camera-first arrays: what Fuse3D.process would stack from Blobs2D.)
-        torso = self.fuse_labels.process_stacked(
-            frame, t_us, np.array([v.blobs.uv[:1] for v in views]), np.array([v.blobs.reliability[:1] for v in views])
+        # the torso and the head as the views label them: the association needs the torso
+        # (its reach test), clear_of_head the head. (The fusions take camera-first arrays:
+        # what Fuse3D.process would stack from Blobs2D.)
+        labelled = self.fuse_labels.process_stacked(
+            frame, t_us, np.array([v.blobs.uv[:2] for v in views]), np.array([v.blobs.reliability[:2] for v in views])
         )
-        assoc = self.associate.process(views, torso.xyz[0], pred)
+        assoc = self.associate.process(views, labelled.xyz[0], pred)
         flags.extend(assoc.flags)
+        # skin at the head that is not a hand (the neck, a part of the face) is not
+        # taken for a hidden hand (the head as the views label it: torso, head order)
+        assoc, at_head = clear_of_head(assoc, labelled.xyz[1], self.prev, self.height_m)
+        flags.extend(at_head)
         # one fusion for the six blobs and the four cuff points (10 points per view), from
         # the association's camera-first arrays (a view without blobs, None, has NaN / 0
         # rows there: no rays, as in Fuse3D.process)

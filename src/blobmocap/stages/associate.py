@@ -638,6 +638,62 @@ class Associate:
         return swap
 
 
+#: A hand point this near the head blob (m, 1.70 m subject) is only taken when the hand
+#: was tracked there (:func:`clear_of_head`): the head's radius (0.105 m) and a margin.
+HEAD_CLEAR_M = 0.15
+#: ... tracked there: fused in the previous frame within this of the point (m, 1.70 m).
+HEAD_TRACK_M = 0.10
+
+
+def clear_of_head(
+    assoc: Associated, head: np.ndarray, prev: Blobs3D | None, height_m: float = 1.70,
+    clear_m: float = HEAD_CLEAR_M, track_m: float = HEAD_TRACK_M,
+) -> tuple[Associated, tuple[str, ...]]:
+    """Drop a hand the association found at the head unless it was tracked there.
+
+    Skin next to the head that is not a hand (the neck below a head thrust forward, a
+    part of the face the head's region lost) is a hand candidate in every view that sees
+    it, and the views agree on its 3-D point. When a hand is hidden (behind the back, in
+    a pocket) the association takes that point for it, and the tracking then keeps the
+    hand on the head (CMU 131_01: the left hand 50 cm off for 40 frames). A hand that
+    touches the face is tracked there from where it was seen before, so a hand point
+    within ``clear_m`` of the head blob ``head`` counts only when the previous frame's
+    fused hand (``prev``, views > 0) was within ``track_m`` of it; otherwise the hand's
+    rays and cuffs are removed (Fuse3D holds it) with the flag ``at_head:<hand>``.
+
+    Pure: returns a new Associated (or ``assoc`` itself when nothing changes) and the flags.
+    """
+    head = np.asarray(head, dtype=np.float64)
+    if not np.all(np.isfinite(head)):
+        return assoc, ()
+    scale = height_m / 1.70
+    drop = []
+    for slot, blob in ((0, LH), (1, RH)):
+        X = assoc.points[slot]
+        if not (np.all(np.isfinite(X)) and np.linalg.norm(X - head) < clear_m * scale):
+            continue
+        if prev is not None and prev.views[blob] > 0 and np.linalg.norm(prev.xyz[blob] - X) < track_m * scale:
+            continue
+        drop.append((slot, blob))
+    if not drop:
+        return assoc, ()
+    uv, count, rel = assoc.uv.copy(), assoc.count.copy(), assoc.reliability.copy()
+    cuv, ccnt, points = assoc.cuffs_uv.copy(), assoc.cuffs_count.copy(), assoc.points.copy()
+    for slot, blob in drop:
+        uv[:, blob] = np.nan
+        count[:, blob] = 0
+        rel[:, blob] = 0.0
+        cuv[:, slot] = np.nan
+        ccnt[:, slot] = 0
+        points[slot] = np.nan
+    blobs = [
+        None if b is None else Blobs2D(b.frame, b.t_us, b.camera, uv[v], count[v], rel[v], b.flags)
+        for v, b in enumerate(assoc.blobs)
+    ]
+    out = Associated(blobs, cuv, ccnt, assoc.facing, assoc.flags, uv, count, rel, points)
+    return out, tuple(f"at_head:{BLOBS[blob]}" for _, blob in drop)
+
+
 #: A lost hand whose last position is this near the other, seen, hand (m, 1.70 m subject)
 #: is taken to be merged with it (:func:`merge_lost_hand`).
 MERGED_HANDS_M = 0.20

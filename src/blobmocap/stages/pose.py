@@ -12,7 +12,9 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    *along* the heading: ``feet_line_soft_m``), each foot's ``foot blob - ankle hint``
    direction (feet point forward, ``toe_weight``; less as a foot rises above the other in
    its swing, ``toe_lift_m``) and the previous frame's heading
-   (``heading_memory``, a low-pass). Pelvis = torso blob - (neck_height - below) along the
+   (``heading_memory``, a low-pass). Offline, :meth:`PoseStage.calibrate` can smooth
+   those headings over the session with a centred window (``heading_smooth_frames``) and
+   give each frame its smoothed heading instead. Pelvis = torso blob - (neck_height - below) along the
    axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
    (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
 2. *Goals*. Without hints a limb reaches for its blob, which is rigid with link 2 (the
@@ -99,6 +101,7 @@ __all__ = [
     "fit_reach_sphere",
     "fit_shoulder_breadth",
     "shoulder_breadth_samples",
+    "smooth_directions",
     "solve_sequence",
 ]
 
@@ -142,6 +145,12 @@ class PoseConfig:
     toe_lift_m : m or None. A toe cue's weight falls linearly to 0 as its foot rises this
         far above the other foot: a foot in its swing hangs from the ankle, pointing down
         and back (None: no such test).
+    heading_smooth_frames : frames or None. Offline (:meth:`PoseStage.calibrate`), the
+        headings of a pass over the session are smoothed by a centred Gaussian of this
+        standard deviation, and each frame is then solved with its smoothed heading
+        (None: the per-frame cues and ``heading_memory`` alone). The cues are noisy from
+        frame to frame (toes that swing, a feet line that turns with each stride) and the
+        memory, a causal low-pass, lags behind turns; a centred window does neither.
 
     The heading and neck defaults were chosen on the held-out real clips of
     ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
@@ -198,6 +207,7 @@ class PoseConfig:
     toe_weight: float = 3.0
     heading_memory: float = 3.0
     toe_lift_m: float | None = None
+    heading_smooth_frames: float | None = None
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
     leg_hint_swivel_weight: float | None = None
@@ -250,6 +260,12 @@ class PoseConfig:
                 continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
+        if self.heading_smooth_frames is not None and not (
+            math.isfinite(self.heading_smooth_frames) and self.heading_smooth_frames > 0
+        ):
+            raise ValueError(
+                f"PoseConfig.heading_smooth_frames: expected None or > 0 frames, got {self.heading_smooth_frames!r}"
+            )
         if self.toe_lift_m is not None and not (math.isfinite(self.toe_lift_m) and self.toe_lift_m > 0):
             raise ValueError(f"PoseConfig.toe_lift_m: expected None or > 0 m, got {self.toe_lift_m!r}")
         if self.feet_line_soft_m is not None and not (self.feet_line_soft_m > 0):
@@ -294,7 +310,11 @@ class PoseConfig:
 #: ``arm_reach_flexion_rad`` 0.4 (23 degrees: the links 2 % longer than the reach): the
 #: fitted arms came out short, the hanging arms straight where the real ones bend a little
 #: (chosen on the four clips, ``bench/ik_replay.py``: 1, 2, 3, 4 % gave 4.56, 4.55, 4.54, 4.55
-#: cm against 4.59; held out 4.28, 4.26, 4.26, 4.29 against 4.32).
+#: cm against 4.59; held out 4.28, 4.26, 4.26, 4.29 against 4.32). ``heading_smooth_frames``
+#: 8 (0.27 s at 30 frames/s): of 3, 4, 5, 6, 7, 8 and 10 frames (``bench/ik_replay.py --set``),
+#: 8 gave the lowest MPJPE on the four clips (4.51 -> 4.39 cm; 10: 4.39) and on the held-out
+#: ones (4.06 -> 3.92; 10: 3.92); every value from 3 up moved one more 131_02 crossing-step
+#: frame over the swap margin (swaps 0.43 -> 0.58 %).
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -304,6 +324,7 @@ IMAGE_SETTINGS: dict = {
     "leg_hint_swivel_weight": 0.0,
     "toe_lift_m": 0.08,
     "arm_reach_flexion_rad": 0.4,
+    "heading_smooth_frames": 8.0,
 }
 
 
@@ -407,6 +428,8 @@ class PoseStage:
         self._lengths: list[float] = []  # head-torso blob distances for _torso_below_neck
         self._below: float | None = None
         self.last_flags: tuple[str, ...] = ()
+        self._headings: list | None = None  # calibrate's heading pass: each frame's own forward, world
+        self._forward_now: np.ndarray | None = None
 
     # -- stage contract ---------------------------------------------------------
     def open(self, dims: BodyDims | None = None, config: PoseConfig | None = None) -> PoseStage:
@@ -422,6 +445,7 @@ class PoseStage:
         if not isinstance(dims, BodyDims):
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
         self.config, self.prior_dims = config, dims
+        self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
         self._set_estimate(self._estimate)
@@ -487,7 +511,10 @@ class PoseStage:
             and the arm's length only.
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
-        stage estimates over its first ``estimate_frames`` frames instead).
+        stage estimates over its first ``estimate_frames`` frames instead). With
+        ``heading_smooth_frames``, a third pass records each frame's heading and smooths
+        it over time; :meth:`process` then gives frame ``blobs.frame`` (the row of ``xyz``)
+        its smoothed heading.
         Returns the estimate. Needs ``estimate_dims``; otherwise the prior is kept.
         """
         xyz, hints = _sequence_arrays(xyz, hints)
@@ -521,6 +548,13 @@ class PoseStage:
             self._collect_only = False
             self._set_estimate(estimate_subject(self._samples, first, self.config))
             self._est_frozen = True
+        self._heading_plan = None
+        if self.config.heading_smooth_frames is not None:
+            # Pass 3: the headings with the final estimate, smoothed over time.
+            self._reset_state()
+            self._headings = []
+            self._run(xyz, hints)
+            self._heading_plan = smooth_directions(np.array(self._headings), self.config.heading_smooth_frames)
         self._reset_state()
         return self._estimate
 
@@ -568,7 +602,7 @@ class PoseStage:
         """
         if self.dims is None:
             raise ValueError("PoseStage.process: call open() first")
-        dofs, flags = self.solve(blobs.xyz, hints)
+        dofs, flags = self.solve(blobs.xyz, hints, frame=blobs.frame)
         return Pose(blobs.frame, blobs.t_us, dofs, self.last_joints(), flags)
 
     def last_joints(self) -> np.ndarray:
@@ -582,8 +616,11 @@ class PoseStage:
     # -- the work -------------------------------------------------------------------
     # One frame is a few 3-vectors: the per-frame path works in Python floats, which on
     # arrays this small are several times faster than numpy calls (ik.py, "one-frame").
-    def solve(self, xyz: np.ndarray, hints: np.ndarray | None = None) -> tuple[np.ndarray, tuple[str, ...]]:
-        """The DOFs (23,) and flags of one frame, from raw arrays (see :meth:`process`)."""
+    def solve(
+        self, xyz: np.ndarray, hints: np.ndarray | None = None, frame: int | None = None
+    ) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The DOFs (23,) and flags of one frame, from raw arrays (see :meth:`process`);
+        ``frame``: the row of :meth:`calibrate`'s arrays, for its smoothed heading."""
         if self.dims is None:
             raise ValueError("PoseStage.solve: call open() first")
         xyz = np.asarray(xyz, dtype=np.float64)
@@ -606,7 +643,10 @@ class PoseStage:
             if n >= limit:
                 self._est_frozen = True
 
-        R, pelvis = self._solve_root(rows, hint_rows, dofs, flags)
+        self._forward_now = None
+        R, pelvis = self._solve_root(rows, hint_rows, dofs, flags, frame)
+        if self._headings is not None:  # calibrate's heading pass: one row per frame
+            self._headings.append(np.full(3, np.nan) if self._forward_now is None else self._forward_now)
         self._solve_limbs(xyz, hints, R, pelvis, dofs, flags)
         self._R, self._pelvis = R, pelvis
 
@@ -615,7 +655,7 @@ class PoseStage:
         return dofs.copy(), self.last_flags
 
     def _solve_root(
-        self, rows: list, hint_rows: list | None, dofs: np.ndarray, flags: list[str]
+        self, rows: list, hint_rows: list | None, dofs: np.ndarray, flags: list[str], frame: int | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Fill the root and neck DOFs in ``dofs``; return world_from_body (3, 3) and pelvis (3,).
 
@@ -699,6 +739,12 @@ class PoseStage:
             cues.append(self._x_prev)
             weights.append(cfg.heading_memory)
         forward = ik.heading_axis(axis, cues, weights) if cues else None
+        if forward is not None and n_current:
+            self._forward_now = forward  # this frame's own heading (calibrate's heading pass)
+        plan = self._heading_plan
+        if plan is not None and frame is not None and 0 <= frame < len(plan) and math.isfinite(plan[frame][0]):
+            smoothed = ik.heading_axis(axis, [plan[frame]], [1.0])
+            forward = smoothed if smoothed is not None else forward
         if forward is not None and n_current == 0:
             flags.append("held:heading")
         if forward is None:
@@ -1062,6 +1108,28 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
     return SubjectEstimate(
         dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n, measured
     )
+
+
+def smooth_directions(directions: np.ndarray, sigma_frames: float, min_support: float = 0.1) -> np.ndarray:
+    """Unit directions (F, 3) averaged over time by a centred Gaussian (``sigma_frames``).
+
+    NaN rows (no direction that frame) are left out of the average (a normalised
+    convolution); a frame whose window holds less than ``min_support`` of a full window's
+    weight is NaN. Returns (F, 3) unit vectors or NaN rows.
+    """
+    from scipy.ndimage import gaussian_filter1d  # noqa: PLC0415
+
+    x = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    ok = np.all(np.isfinite(x), axis=1)
+    if not ok.any():
+        return np.full_like(x, np.nan)
+    total = gaussian_filter1d(np.where(ok[:, None], x, 0.0), sigma_frames, axis=0, mode="nearest")
+    support = gaussian_filter1d(ok.astype(np.float64), sigma_frames, mode="nearest")
+    norm = np.linalg.norm(total, axis=1)
+    good = (support >= min_support) & (norm > 1e-9 * np.maximum(support, 1e-300))
+    out = np.full_like(x, np.nan)
+    out[good] = total[good] / norm[good, None]
+    return out
 
 
 def solve_sequence(
