@@ -40,22 +40,23 @@ before step 7, and the online, leave-one-out and oracle rows, go without them).
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --truth-blobs --noise-cm 1 --hint-offset-cm 3
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --set hint_gate_m=0.03 --show-dims --per-joint
 
-Measured at commit 33a7ccb (pooled; MPJPE and medians in cm, mean of left and right; the 4
+Measured at commit b4370f3 (pooled; MPJPE and medians in cm, mean of left and right; the 4
 clips of bench/accuracy.py, 8 s, seed 0, 693 frames; held out: the 8 clips of
 ``bench/accuracy.py --held-out``, 1483 frames, processed by the same commit):
 
     step                                                 accuracy clips       held out
                                                          MPJPE wrist elbow   MPJPE wrist elbow
-    0 shipped: Drillis ratios, cuffs as the joints        6.90  3.22 11.38    8.29  2.60 12.92
-    1 + ratios of real mocap skeletons                    6.21  3.60  5.96    6.93  2.91  6.05
-    2 + cuff offset, blob distances from the session      5.71  2.75  6.00    6.43  2.33  5.80
-    3 + cuff gate 4 cm                                    5.70  2.73  6.01    6.41  2.33  5.79
-    4 + body axis from the measured head lean             5.23  2.71  6.90    5.21  2.49  5.96
-    5 + shoulders, arm length from the wrists' reach      4.80  2.20  5.40    4.96  1.62  5.40
-    6 + arm swivel 1/4 to the cuff's                      4.73  2.20  4.78    4.87  1.62  4.86
-    7 + shoulders' breadth from shoulder-level slices 4.59  2.19  4.65    4.50  1.65  4.73
-    8 + a swinging foot's toe cue counts less             4.59  2.24  4.61    4.32  1.64  4.74
-    9 + arm links 2 % beyond the reach (for_images)       4.55  2.12  4.53    4.26  1.48  4.19
+    0 shipped: Drillis ratios, cuffs as the joints        7.08  3.23 11.35     8.38  2.59 12.95
+    1 + ratios of real mocap skeletons                    6.20  3.61  5.84     6.91  2.93  5.84
+    2 + cuff offset, blob distances from the session      5.60  2.74  5.93     6.06  2.37  5.57
+    3 + cuff gate 4 cm                                    5.59  2.72  5.93     6.03  2.36  5.56
+    4 + body axis from the measured head lean             5.20  2.72  6.99     5.00  2.47  5.87
+    5 + shoulders, arm length from the wrists' reach      4.78  2.20  5.50     4.75  1.57  5.41
+    6 + arm swivel 1/4 to the cuff's                      4.70  2.20  4.85     4.66  1.57  4.94
+    7 + shoulders' breadth from the shoulder-level slice  4.55  2.19  4.64     4.29  1.62  4.76
+    8 + a swinging foot's toe cue counts less             4.55  2.25  4.61     4.11  1.62  4.78
+    9 + arm links 2 % beyond the reach                    4.51  2.13  4.54     4.06  1.47  4.14
+    10 + heading smoothed over time (for_images)          4.39  2.11  4.37     3.92  1.44  4.11
 
 (``--steps`` prints all columns, ankles, knees, shoulders and hips too.) Decisions were made
 on the accuracy clips and checked on the held-out ones, except step 8, found on a
