@@ -765,3 +765,53 @@ def test_calibrate_smooths_the_heading_over_time() -> None:
     assert np.mean(heading_error(smoothed)) < 0.7 * np.mean(err_plain)
     with pytest.raises(ValueError, match="heading_smooth_frames"):
         PoseConfig(heading_smooth_frames=0.0)
+
+
+def test_an_ankle_cuff_nearer_the_other_foot_is_dropped() -> None:
+    """leg_hint_other_foot: the left ankle cuff at its usual distance from the left foot
+    blob, but with the right foot blob 3 cm from it (the right leg's hem, feet passing
+    close): dropped, flagged; without the test it is used."""
+    rng = np.random.default_rng(62)
+    q = plausible_pose(rng)
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), J[HINT_JOINTS].copy()
+    xyz[BLOB_INDEX["right_foot"]] = hints[2] + np.array([0.0, 0.03, 0.0])
+    cfg = PoseConfig(swivel=SWIVEL, hint_gate_m=0.04)
+    kept = PoseStage().open(DIMS, cfg).process(blobs3d(xyz), hints)
+    assert "hint:left_leg" in kept.flags
+    tested = PoseStage().open(DIMS, dataclasses.replace(cfg, leg_hint_other_foot=True)).process(blobs3d(xyz), hints)
+    assert "hint_rejected:left_leg" in tested.flags and "hint:left_arm" in tested.flags
+
+
+def test_a_foot_keeps_its_direction_while_its_cuff_is_hidden() -> None:
+    """A standing pose whose left knee plane is turned 0.5 rad from the swivel model's:
+    the foot blob alone puts the ankle where the model's plane would (cm off), the cuff
+    puts it right. With foot_hold_frames the cuff's foot direction carries the ankle
+    through frames without the cuff (flag foot_held), until the hold runs out."""
+    rng = np.random.default_rng(63)
+    q = plausible_pose(rng)
+    q[IDX[2, 2]] += 0.5
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), J[HINT_JOINTS].copy()
+    ankle = HINT_JOINTS[2]
+
+    def run(frames: int) -> tuple[list[float], list[tuple[str, ...]]]:
+        stage = PoseStage().open(DIMS, PoseConfig(swivel=SWIVEL, foot_hold_frames=frames))
+        err, flags = [], []
+        for f in range(12):
+            h = hints.copy()
+            if f >= 3:
+                h[2] = np.nan  # the left cuff hidden from frame 3
+            pose = stage.process(blobs3d(xyz, f), h)
+            err.append(float(np.linalg.norm(pose.joints[ankle] - J[ankle])))
+            flags.append(pose.flags)
+        return err, flags
+
+    plain, _ = run(0)
+    held, flags = run(5)
+    assert max(plain[:3]) < 1e-6 and min(plain[3:]) > 0.01  # the model's plane is off
+    assert max(held[:8]) < 1e-6  # frames 3-7: the held direction, exact for a still foot
+    assert all("foot_held:left_leg" in fl for fl in flags[3:8]) and "foot_held:left_leg" not in flags[8]
+    assert held[8] == pytest.approx(plain[8], abs=1e-9)  # after 5 frames the hold ends
+    with pytest.raises(ValueError, match="foot_hold_frames"):
+        PoseConfig(foot_hold_frames=-1)

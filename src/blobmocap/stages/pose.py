@@ -29,7 +29,10 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    this frame's). A hint alone (blob unseen) is used as the goal. With ``hint_gate_m``, a
    cuff whose distance from its blob is that much off the expected (blob distance +
    cuff offset) is dropped (flag ``hint_rejected:<limb>``): e.g. a sleeve ring that
-   caught the shirt's body next to a hand held at the hip.
+   caught the shirt's body next to a hand held at the hip; with ``leg_hint_other_foot``
+   so is an ankle cuff nearer the other foot's blob than its own (the other leg's hem).
+   A foot seen without its cuff keeps the last cuff's foot direction for
+   ``foot_hold_frames`` (flag ``foot_held:<leg>``).
 3. *Limbs*. Swivel = the :class:`~blobmocap.body.ik.SwivelModel`'s characteristic
    angle; with hints it can be pulled towards the swivel the hint measures (the forearm
    direction fixes the elbow, the foot direction the knee's plane), by
@@ -170,6 +173,16 @@ class PoseConfig:
         ``estimate_dims`` (the leg's = the arm's), else 0.
     hint_gate_m : m or None, drop a cuff hint whose distance from its blob is off the
         expected by more than this (None: keep all).
+    foot_hold_frames : frames. A foot whose cuff is not seen (hidden by the other leg, or
+        dropped) keeps, for up to this many frames, the direction ankle -> foot blob of
+        the last frame that had one (world frame: a planted foot does not turn), and its
+        ankle is placed from the blob along it (flag ``foot_held:<leg>``); without that
+        (0, or later) the foot blob is the goal as the model places it, at a right angle
+        to the shank in the leg's plane, which the swivel decides.
+    leg_hint_other_foot : with ``hint_gate_m``, also drop an ankle cuff that lies nearer
+        the other foot's blob than its own: the other leg's trouser hem, caught where the
+        feet pass close (crossing steps). (Not for the wrists: clasped hands put a cuff
+        next to the other hand legitimately.)
     estimate_torso_blob : estimate the torso blob's depth below the neck (shirt centroids).
     estimate_dims : measure the subject from the data (module docstring), starting from
         the dims given to :meth:`PoseStage.open`.
@@ -214,6 +227,8 @@ class PoseConfig:
     arm_hint_offset_m: float | None = None
     leg_hint_offset_m: float | None = None
     hint_gate_m: float | None = None
+    leg_hint_other_foot: bool = False
+    foot_hold_frames: int = 0
     max_iter: int = 8
     estimate_torso_blob: bool = False  # on in the offline runner: image blobs are shirt centroids
     estimate_dims: bool = False
@@ -276,6 +291,8 @@ class PoseConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
+        if isinstance(self.foot_hold_frames, bool) or not isinstance(self.foot_hold_frames, int) or self.foot_hold_frames < 0:
+            raise ValueError(f"PoseConfig.foot_hold_frames: expected an int >= 0, got {self.foot_hold_frames!r}")
         for name in ("estimate_frames", "estimate_every", "torso_calib_frames", "torso_min_frames", "slice_min_rows"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -314,12 +331,18 @@ class PoseConfig:
 #: 8 (0.27 s at 30 frames/s): of 3, 4, 5, 6, 7, 8 and 10 frames (``bench/ik_replay.py --set``),
 #: 8 gave the lowest MPJPE on the four clips (4.51 -> 4.39 cm; 10: 4.39) and on the held-out
 #: ones (4.06 -> 3.92; 10: 3.92); every value from 3 up moved one more 131_02 crossing-step
-#: frame over the swap margin (swaps 0.43 -> 0.58 %).
+#: frame over the swap margin (swaps 0.43 -> 0.58 %). ``leg_hint_other_foot`` and
+#: ``foot_hold_frames`` 15 were found on 131_02's crossing steps (an ankle cuff on the other
+#: leg's hem; a foot without its cuff placed 8-10 cm off); 12, 20, 30 and unlimited frames
+#: give the same figures (the four clips 4.39 -> 4.37 cm, swaps 0.58 -> 0.14 %; held out
+#: 3.92 -> 3.92, swaps 0.13 -> 0.20 %).
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
     "neck": "lean",
     "hint_gate_m": 0.04,
+    "leg_hint_other_foot": True,
+    "foot_hold_frames": 15,
     "hint_swivel_weight": 0.25,
     "leg_hint_swivel_weight": 0.0,
     "toe_lift_m": 0.08,
@@ -430,6 +453,8 @@ class PoseStage:
         self.last_flags: tuple[str, ...] = ()
         self._headings: list | None = None  # calibrate's heading pass: each frame's own forward, world
         self._forward_now: np.ndarray | None = None
+        self._foot_world = [np.zeros(3), np.zeros(3)]  # last hinted ankle -> foot blob, world
+        self._foot_age = [10**9, 10**9]  # frames since
 
     # -- stage contract ---------------------------------------------------------
     def open(self, dims: BodyDims | None = None, config: PoseConfig | None = None) -> PoseStage:
@@ -718,13 +743,11 @@ class PoseStage:
             # the lower foot's height: a foot well above it is in its swing, where it hangs
             # from the ankle and points down and back, not where the body faces
             low = min(lf[2], rf[2]) if _finite(lf) and _finite(rf) else math.nan
-            for foot, hint in ((lf, hint_rows[2]), (rf, hint_rows[3])):
+            for foot, hint, other in ((lf, hint_rows[2], rf), (rf, hint_rows[3], lf)):
                 if _finite(foot) and _finite(hint):
                     toe = (foot[0] - hint[0], foot[1] - hint[1], foot[2] - hint[2])
-                    if cfg.hint_gate_m is not None and (
-                        abs(math.sqrt(toe[0] ** 2 + toe[1] ** 2 + toe[2] ** 2) - self._hint_span[2]) > cfg.hint_gate_m
-                    ):
-                        continue  # the cuff is not where a cuff on the shank would be
+                    if self._cuff_off(2, foot, hint, other):
+                        continue  # the cuff is not where a cuff on this shank would be
                     # A foot pointing along the body axis (toes down in a stride's swing)
                     # says little about the heading: weight by its projection's length.
                     along_axis = toe[0] * axis[0] + toe[1] * axis[1] + toe[2] * axis[2]
@@ -809,13 +832,10 @@ class PoseStage:
             blob, hint = blobs[i], hint_rows[i]
             blob_ok = _finite(blob)
             hint_ok = hint is not None and _finite(hint)
-            if hint_ok and blob_ok and cfg.hint_gate_m is not None:
-                # A cuff whose distance from its blob is off the expected is not on the limb
-                # (e.g. a sleeve ring that caught the shirt's body): the blob alone serves.
-                span = math.sqrt((blob[0] - hint[0]) ** 2 + (blob[1] - hint[1]) ** 2 + (blob[2] - hint[2]) ** 2)
-                if abs(span - self._hint_span[i]) > cfg.hint_gate_m:
-                    hint_ok = False
-                    flags.append(f"hint_rejected:{ik.LIMB_NAMES[i]}")
+            if hint_ok and blob_ok and self._cuff_off(i, blob, hint, blobs[i ^ 1]):
+                # the blob alone serves (e.g. a sleeve ring that caught the shirt's body)
+                hint_ok = False
+                flags.append(f"hint_rejected:{ik.LIMB_NAMES[i]}")
             name = ik.LIMB_NAMES[i]
             if not (blob_ok or hint_ok):
                 flags.append(("held:" if self._limb_ok[i] else "neutral:") + name)
@@ -823,9 +843,18 @@ class PoseStage:
             warm = self._limb_ok[i]
             lower = self._lower[i]
             passes = 2 if hint_ok and blob_ok and i >= 2 and self._hint_offset[i] > 0 else 1
+            held_foot = None
+            if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] < cfg.foot_hold_frames:
+                w = self._foot_world[i - 2]
+                held_foot = tuple((w @ R).tolist())  # body frame: R^T w
+                self._foot_age[i - 2] += 1
+                flags.append(f"foot_held:{ik.LIMB_NAMES[i]}")
             for _ in range(passes):
                 if hint_ok:
                     goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower)
+                elif held_foot is not None:
+                    goal = ik._vadd(blob, held_foot, -self._tip_blob[i])
+                    along, across, target = self._l2[i], 0.0, self._swivel.angle1
                 else:
                     goal, along, across, target = blob, self._blob_along[i], self._blob_across[i], self._swivel.angle1
                 limb = ik.solve_limb(
@@ -844,6 +873,12 @@ class PoseStage:
                     tol=cfg.tol_rad,
                 )
                 lower = limb.lower
+            if i >= 2 and hint_ok and blob_ok and cfg.foot_hold_frames > 0:
+                d = ik._vadd(blob, limb.end, -1.0)
+                n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+                if n > 1e-6:
+                    self._foot_world[i - 2] = R @ np.array(d) / n
+                    self._foot_age[i - 2] = 0
             if hint_ok and not self._est_frozen and self.config.fit_reach:
                 self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
             lat, lon, sw = limb.lat, limb.lon, limb.swivel
@@ -862,6 +897,21 @@ class PoseStage:
                 flags.append(f"clamped:{name}")
             if limb.residual > 1e-6:
                 flags.append(f"unconverged:{name}")
+
+    def _cuff_off(self, i: int, blob: list, hint: list, other: list) -> bool:
+        """Whether limb ``i``'s cuff ``hint`` is not on its limb (``hint_gate_m``): its
+        distance from the blob is that far off the expected, or (``leg_hint_other_foot``,
+        legs) it lies nearer the other foot's blob ``other`` than its own: the other leg's
+        hem, where the feet pass close. Any common frame (distances only)."""
+        cfg = self.config
+        if cfg.hint_gate_m is None:
+            return False
+        span = math.sqrt((blob[0] - hint[0]) ** 2 + (blob[1] - hint[1]) ** 2 + (blob[2] - hint[2]) ** 2)
+        if abs(span - self._hint_span[i]) > cfg.hint_gate_m:
+            return True
+        if cfg.leg_hint_other_foot and i >= 2 and _finite(other):
+            return math.sqrt((other[0] - hint[0]) ** 2 + (other[1] - hint[1]) ** 2 + (other[2] - hint[2]) ** 2) < span
+        return False
 
     def _hinted_goal(self, i: int, blob: list | None, hint: list, lower: tuple):
         """Goal, along, across and swivel target of limb ``i`` with a hint (body frame).
