@@ -815,3 +815,36 @@ def test_a_foot_keeps_its_direction_while_its_cuff_is_hidden() -> None:
     assert held[8] == pytest.approx(plain[8], abs=1e-9)  # after 5 frames the hold ends
     with pytest.raises(ValueError, match="foot_hold_frames"):
         PoseConfig(foot_hold_frames=-1)
+
+
+def test_calibrate_smooths_the_torso_blob_about_the_head() -> None:
+    """axis_smooth_frames: a session whose torso blob jitters by 1.5 cm per frame: the
+    torso is put back on the smoothed head -> torso direction at its own distance from
+    the head, and the pelvis comes out nearer the truth than from the raw blob."""
+    from blobmocap.stages.pose import smooth_torso_direction
+
+    rng = np.random.default_rng(64)
+    q = _subject_session(rng, DIMS)
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.03, 0.03)
+    torso, head = BLOB_INDEX["torso"], BLOB_INDEX["head"]
+    xyz[:, torso] += rng.normal(0.0, 0.015, (len(q), 3))
+    xyz[7, head] = np.nan
+    out = smooth_torso_direction(xyz, 2.0)
+    assert np.all(np.isnan(out[7])) and np.all(np.isfinite(np.delete(out, 7, axis=0)))
+    ok = np.arange(len(q)) != 7
+    np.testing.assert_allclose(np.linalg.norm(out[ok] - xyz[ok, head], axis=1),
+                               np.linalg.norm(xyz[ok, torso] - xyz[ok, head], axis=1))
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", heading_smooth_frames=None)
+    assert cfg.axis_smooth_frames == 2.0
+    pelvis = JOINT_INDEX["pelvis"]
+
+    def pelvis_error(config: PoseConfig) -> float:
+        stage = PoseStage().open(DIMS, config)
+        stage.calibrate(xyz, hints)
+        joints = np.array([stage.process(blobs3d(xyz[f], f), hints[f]).joints for f in range(len(q))])
+        return float(np.nanmean(np.linalg.norm(joints[ok, pelvis] - J[ok, pelvis], axis=-1)))
+
+    assert pelvis_error(cfg) < 0.85 * pelvis_error(dataclasses.replace(cfg, axis_smooth_frames=None))  # observed 0.74
+    with pytest.raises(ValueError, match="axis_smooth_frames"):
+        PoseConfig(axis_smooth_frames=-1.0)

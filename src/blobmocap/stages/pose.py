@@ -14,7 +14,8 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    its swing, ``toe_lift_m``) and the previous frame's heading
    (``heading_memory``, a low-pass). Offline, :meth:`PoseStage.calibrate` can smooth
    those headings over the session with a centred window (``heading_smooth_frames``) and
-   give each frame its smoothed heading instead. Pelvis = torso blob - (neck_height - below) along the
+   give each frame its smoothed heading instead, and smooth the direction head -> torso
+   blob (``axis_smooth_frames``: the torso blob, the shirt's centroid, jitters). Pelvis = torso blob - (neck_height - below) along the
    axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
    (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
 2. *Goals*. Without hints a limb reaches for its blob, which is rigid with link 2 (the
@@ -105,6 +106,7 @@ __all__ = [
     "fit_shoulder_breadth",
     "shoulder_breadth_samples",
     "smooth_directions",
+    "smooth_torso_direction",
     "solve_sequence",
 ]
 
@@ -154,6 +156,11 @@ class PoseConfig:
         (None: the per-frame cues and ``heading_memory`` alone). The cues are noisy from
         frame to frame (toes that swing, a feet line that turns with each stride) and the
         memory, a causal low-pass, lags behind turns; a centred window does neither.
+    axis_smooth_frames : frames or None. Offline, the direction head blob -> torso blob is
+        smoothed over the session by a centred Gaussian of this standard deviation and the
+        torso blob put back on it at its own distance from the head: the shirt's centroid
+        jitters from frame to frame as sleeves and arms move, the head blob far less, and
+        the pelvis hangs from the torso blob along that direction.
 
     The heading and neck defaults were chosen on the held-out real clips of
     ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
@@ -221,6 +228,7 @@ class PoseConfig:
     heading_memory: float = 3.0
     toe_lift_m: float | None = None
     heading_smooth_frames: float | None = None
+    axis_smooth_frames: float | None = None
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
     leg_hint_swivel_weight: float | None = None
@@ -275,12 +283,10 @@ class PoseConfig:
                 continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
-        if self.heading_smooth_frames is not None and not (
-            math.isfinite(self.heading_smooth_frames) and self.heading_smooth_frames > 0
-        ):
-            raise ValueError(
-                f"PoseConfig.heading_smooth_frames: expected None or > 0 frames, got {self.heading_smooth_frames!r}"
-            )
+        for name in ("heading_smooth_frames", "axis_smooth_frames"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"PoseConfig.{name}: expected None or > 0 frames, got {value!r}")
         if self.toe_lift_m is not None and not (math.isfinite(self.toe_lift_m) and self.toe_lift_m > 0):
             raise ValueError(f"PoseConfig.toe_lift_m: expected None or > 0 m, got {self.toe_lift_m!r}")
         if self.feet_line_soft_m is not None and not (self.feet_line_soft_m > 0):
@@ -335,7 +341,9 @@ class PoseConfig:
 #: ``foot_hold_frames`` 15 were found on 131_02's crossing steps (an ankle cuff on the other
 #: leg's hem; a foot without its cuff placed 8-10 cm off); 12, 20, 30 and unlimited frames
 #: give the same figures (the four clips 4.39 -> 4.37 cm, swaps 0.58 -> 0.14 %; held out
-#: 3.92 -> 3.92, swaps 0.13 -> 0.20 %).
+#: 3.92 -> 3.92, swaps 0.13 -> 0.20 %). ``axis_smooth_frames`` 2 (67 ms): 1, 1.5, 2 and 2.5
+#: frames gave 4.31, 4.31, 4.31, 4.32 cm on the four clips (from 4.37) and 3.91, 3.90, 3.90,
+#: 3.91 held out (from 3.92).
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -348,6 +356,7 @@ IMAGE_SETTINGS: dict = {
     "toe_lift_m": 0.08,
     "arm_reach_flexion_rad": 0.4,
     "heading_smooth_frames": 8.0,
+    "axis_smooth_frames": 2.0,
 }
 
 
@@ -471,6 +480,7 @@ class PoseStage:
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
         self.config, self.prior_dims = config, dims
         self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
+        self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
         self._set_estimate(self._estimate)
@@ -549,6 +559,11 @@ class PoseStage:
             slices = np.asarray(slices, dtype=np.float64)
             if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
                 raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
+        self._torso_plan = None
+        if self.config.axis_smooth_frames is not None:
+            self._torso_plan = smooth_torso_direction(xyz, self.config.axis_smooth_frames)
+            xyz = xyz.copy()
+            xyz[:, _TORSO] = np.where(np.isfinite(self._torso_plan), self._torso_plan, xyz[:, _TORSO])
         if self.config.estimate_dims:
             # Pass 1: cuff offsets, blob distances and the head's lean (prior dimensions),
             # and the wrists' heights, which say when the arms hang below the slices.
@@ -580,6 +595,7 @@ class PoseStage:
             self._headings = []
             self._run(xyz, hints)
             self._heading_plan = smooth_directions(np.array(self._headings), self.config.heading_smooth_frames)
+        # (the passes above solve the rows with the smoothed torso, given no frame index)
         self._reset_state()
         return self._estimate
 
@@ -651,6 +667,10 @@ class PoseStage:
         xyz = np.asarray(xyz, dtype=np.float64)
         if xyz.shape != (len(BLOBS), 3):
             raise ValueError(f"xyz: expected ({len(BLOBS)}, 3), got {xyz.shape}")
+        plan = self._torso_plan
+        if plan is not None and frame is not None and 0 <= frame < len(plan) and math.isfinite(plan[frame][0]):
+            xyz = xyz.copy()
+            xyz[_TORSO] = plan[frame]
         if hints is not None:
             hints = np.asarray(hints, dtype=np.float64)
             if hints.shape != (_N_HINTS, 3):
@@ -1179,6 +1199,27 @@ def smooth_directions(directions: np.ndarray, sigma_frames: float, min_support: 
     good = (support >= min_support) & (norm > 1e-9 * np.maximum(support, 1e-300))
     out = np.full_like(x, np.nan)
     out[good] = total[good] / norm[good, None]
+    return out
+
+
+def smooth_torso_direction(xyz: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """Torso blobs (F, 3) on the smoothed direction from the head blob (``axis_smooth_frames``).
+
+    xyz : (F, 6, 3) m world blobs. The unit direction head -> torso of each frame with
+    both blobs is averaged over time (:func:`smooth_directions`) and the torso blob put at
+    its own distance from the head along the average. NaN rows where a frame has no torso
+    or head blob (or no average).
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    v = xyz[:, _TORSO] - xyz[:, _HEAD]
+    length = np.linalg.norm(v, axis=1)
+    ok = np.all(np.isfinite(v), axis=1) & (length > 1e-6)
+    unit = np.full_like(v, np.nan)
+    unit[ok] = v[ok] / length[ok, None]
+    out = np.full_like(v, np.nan)
+    smoothed = smooth_directions(unit, sigma_frames)
+    good = ok & np.all(np.isfinite(smoothed), axis=1)
+    out[good] = xyz[good, _HEAD] + smoothed[good] * length[good, None]
     return out
 
 
