@@ -40,7 +40,7 @@ before step 7, and the online, leave-one-out and oracle rows, go without them).
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --truth-blobs --noise-cm 1 --hint-offset-cm 3
     .venv/bin/python bench/ik_replay.py /tmp/acc/*/ --set hint_gate_m=0.03 --show-dims --per-joint
 
-Measured at commit b4370f3 (pooled; MPJPE and medians in cm, mean of left and right; the 4
+Measured at commit 44d4ff8 (pooled; MPJPE and medians in cm, mean of left and right; the 4
 clips of bench/accuracy.py, 8 s, seed 0, 693 frames; held out: the 8 clips of
 ``bench/accuracy.py --held-out``, 1483 frames, processed by the same commit):
 
@@ -56,7 +56,9 @@ clips of bench/accuracy.py, 8 s, seed 0, 693 frames; held out: the 8 clips of
     7 + shoulders' breadth from the shoulder-level slice  4.55  2.19  4.64     4.29  1.62  4.76
     8 + a swinging foot's toe cue counts less             4.55  2.25  4.61     4.11  1.62  4.78
     9 + arm links 2 % beyond the reach                    4.51  2.13  4.54     4.06  1.47  4.14
-    10 + heading smoothed over time (for_images)          4.39  2.11  4.37     3.92  1.44  4.11
+    10 + heading smoothed over time                       4.39  2.11  4.37     3.92  1.44  4.11
+    11 + other leg's ankle cuff dropped, hidden cuff's f  4.37  2.12  4.40     3.92  1.44  4.10
+    12 + torso blob on the smoothed head direction (for_  4.31  2.08  4.44     3.90  1.44  4.12
 
 (``--steps`` prints all columns, ankles, knees, shoulders and hips too.) Decisions were made
 on the accuracy clips and checked on the held-out ones, except step 8, found on a
@@ -275,8 +277,10 @@ def _header() -> str:
     return f"{'session':34s} {'frm':>5s} {'MPJPE':>6s} " + " ".join(f"{g + ' (max)':>13s}" for g, _ in GROUPS)
 
 
-#: for_images without its latest setting (step 10), and without its three latest (steps 8-10)
-_BEFORE_10 = {"heading_smooth_frames": None}
+#: for_images without its latest settings: before step 12, 11, 10 and 8
+_BEFORE_12 = {"axis_smooth_frames": None}
+_BEFORE_11 = {**_BEFORE_12, "leg_hint_other_foot": False, "foot_hold_frames": 0}
+_BEFORE_10 = {**_BEFORE_11, "heading_smooth_frames": None}
 _BEFORE_8 = {**_BEFORE_10, "toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
 #: ``--steps``: (label, settings); each row adds one thing to the one before.
 STEPS: tuple[tuple[str, dict], ...] = (
@@ -296,10 +300,15 @@ STEPS: tuple[tuple[str, dict], ...] = (
      {"config": "images", "estimate": "session", "slices": True, "set": {**_BEFORE_10, "arm_reach_flexion_rad": 0.0}}),
     ("9 + arm links 2 % beyond the reach",
      {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_10}),
-    ("10 + heading smoothed over time (for_images)", {"config": "images", "estimate": "session", "slices": True}),
-    ("10, online (no first pass: no slices, no smoothing)", {"config": "images", "estimate": "online"}),
-    ("10, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
-    ("oracle: 10 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
+    ("10 + heading smoothed over time",
+     {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_11}),
+    ("11 + other leg's ankle cuff dropped, hidden cuff's foot held",
+     {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_12}),
+    ("12 + torso blob on the smoothed head direction (for_images)",
+     {"config": "images", "estimate": "session", "slices": True}),
+    ("12, online (no first pass: no slices, no smoothing)", {"config": "images", "estimate": "online"}),
+    ("12, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
+    ("oracle: 12 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
                                           "set": {"fit_reach": False}}),
 )
 
