@@ -15,7 +15,8 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    (``heading_memory``, a low-pass). Offline, :meth:`PoseStage.calibrate` can smooth
    those headings over the session with a centred window (``heading_smooth_frames``) and
    give each frame its smoothed heading instead, and smooth the direction head -> torso
-   blob (``axis_smooth_frames``: the torso blob, the shirt's centroid, jitters). Pelvis = torso blob - (neck_height - below) along the
+   blob (``axis_smooth_frames``: the torso blob, the shirt's centroid, jitters).
+   Pelvis = torso blob - (neck_height - below) along the
    axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
    (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
 2. *Goals*. Without hints a limb reaches for its blob, which is rigid with link 2 (the
@@ -857,6 +858,8 @@ class PoseStage:
                 hint_ok = False
                 flags.append(f"hint_rejected:{ik.LIMB_NAMES[i]}")
             name = ik.LIMB_NAMES[i]
+            if i >= 2 and not (hint_ok and blob_ok):
+                self._foot_age[i - 2] += 1  # frames since the last cuff's foot direction
             if not (blob_ok or hint_ok):
                 flags.append(("held:" if self._limb_ok[i] else "neutral:") + name)
                 continue
@@ -864,11 +867,10 @@ class PoseStage:
             lower = self._lower[i]
             passes = 2 if hint_ok and blob_ok and i >= 2 and self._hint_offset[i] > 0 else 1
             held_foot = None
-            if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] < cfg.foot_hold_frames:
+            if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= cfg.foot_hold_frames:
                 w = self._foot_world[i - 2]
                 held_foot = tuple((w @ R).tolist())  # body frame: R^T w
-                self._foot_age[i - 2] += 1
-                flags.append(f"foot_held:{ik.LIMB_NAMES[i]}")
+                flags.append(f"foot_held:{name}")
             for _ in range(passes):
                 if hint_ok:
                     goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower)
