@@ -53,12 +53,12 @@ clips of bench/accuracy.py, 8 s, seed 0, 693 frames; held out: the 8 clips of
     4 + body axis from the measured head lean             5.20  2.72  6.99     5.00  2.47  5.87
     5 + shoulders, arm length from the wrists' reach      4.78  2.20  5.50     4.75  1.57  5.41
     6 + arm swivel 1/4 to the cuff's                      4.70  2.20  4.85     4.66  1.57  4.94
-    7 + shoulders' breadth from the shoulder-level slice  4.55  2.19  4.64     4.29  1.62  4.76
+    7 + shoulders' breadth from shoulder-level slices     4.55  2.19  4.64     4.29  1.62  4.76
     8 + a swinging foot's toe cue counts less             4.55  2.25  4.61     4.11  1.62  4.78
     9 + arm links 2 % beyond the reach                    4.51  2.13  4.54     4.06  1.47  4.14
     10 + heading smoothed over time                       4.39  2.11  4.37     3.92  1.44  4.11
-    11 + other leg's ankle cuff dropped, hidden cuff's f  4.37  2.12  4.40     3.92  1.44  4.10
-    12 + torso blob on the smoothed head direction (for_  4.31  2.08  4.44     3.90  1.44  4.12
+    11 + other leg's cuff dropped, hidden cuff's foot kept 4.37  2.12  4.40     3.92  1.44  4.10
+    12 + torso on the smoothed head direction (for_images) 4.31  2.08  4.44     3.90  1.44  4.12
 
 (``--steps`` prints all columns, ankles, knees, shoulders and hips too.) Decisions were made
 on the accuracy clips and checked on the held-out ones, except step 8, found on a

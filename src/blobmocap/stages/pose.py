@@ -463,7 +463,7 @@ class PoseStage:
         self.last_flags: tuple[str, ...] = ()
         self._headings: list | None = None  # calibrate's heading pass: each frame's own forward, world
         self._forward_now: np.ndarray | None = None
-        self._foot_world = [np.zeros(3), np.zeros(3)]  # last hinted ankle -> foot blob, world
+        self._foot_world = [(0.0, 0.0, 0.0)] * 2  # last hinted ankle -> foot blob, world
         self._foot_age = [10**9, 10**9]  # frames since
 
     # -- stage contract ---------------------------------------------------------
@@ -668,10 +668,10 @@ class PoseStage:
         xyz = np.asarray(xyz, dtype=np.float64)
         if xyz.shape != (len(BLOBS), 3):
             raise ValueError(f"xyz: expected ({len(BLOBS)}, 3), got {xyz.shape}")
-        plan = self._torso_plan
-        if plan is not None and frame is not None and 0 <= frame < len(plan) and math.isfinite(plan[frame][0]):
+        torso = _plan_row(self._torso_plan, frame)
+        if torso is not None:
             xyz = xyz.copy()
-            xyz[_TORSO] = plan[frame]
+            xyz[_TORSO] = torso
         if hints is not None:
             hints = np.asarray(hints, dtype=np.float64)
             if hints.shape != (_N_HINTS, 3):
@@ -785,9 +785,9 @@ class PoseStage:
         forward = ik.heading_axis(axis, cues, weights) if cues else None
         if forward is not None and n_current:
             self._forward_now = forward  # this frame's own heading (calibrate's heading pass)
-        plan = self._heading_plan
-        if plan is not None and frame is not None and 0 <= frame < len(plan) and math.isfinite(plan[frame][0]):
-            smoothed = ik.heading_axis(axis, [plan[frame]], [1.0])
+        planned = _plan_row(self._heading_plan, frame)
+        if planned is not None:
+            smoothed = ik.heading_axis(axis, [planned], [1.0])
             forward = smoothed if smoothed is not None else forward
         if forward is not None and n_current == 0:
             flags.append("held:heading")
@@ -869,7 +869,7 @@ class PoseStage:
             held_foot = None
             if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= cfg.foot_hold_frames:
                 w = self._foot_world[i - 2]
-                held_foot = tuple((w @ R).tolist())  # body frame: R^T w
+                held_foot = tuple(ik._vdot(col, w) for col in R.T.tolist())  # body frame: R^T w
                 flags.append(f"foot_held:{name}")
             for _ in range(passes):
                 if hint_ok:
@@ -899,7 +899,7 @@ class PoseStage:
                 d = ik._vadd(blob, limb.end, -1.0)
                 n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
                 if n > 1e-6:
-                    self._foot_world[i - 2] = R @ np.array(d) / n
+                    self._foot_world[i - 2] = tuple(ik._vdot(row, d) / n for row in R.tolist())  # world: R d
                     self._foot_age[i - 2] = 0
             if hint_ok and not self._est_frozen and self.config.fit_reach:
                 self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
@@ -1180,6 +1180,15 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
     return SubjectEstimate(
         dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n, measured
     )
+
+
+def _plan_row(plan: np.ndarray | None, frame: int | None) -> np.ndarray | None:
+    """Row ``frame`` of one of :meth:`PoseStage.calibrate`'s per-frame plans (smoothed
+    headings, torso blobs), or None: no plan, no frame index, outside it, or NaN there."""
+    if plan is None or frame is None or not 0 <= frame < len(plan):
+        return None
+    row = plan[frame]
+    return row if math.isfinite(row[0]) else None
 
 
 def smooth_directions(directions: np.ndarray, sigma_frames: float, min_support: float = 0.1) -> np.ndarray:
