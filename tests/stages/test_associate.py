@@ -330,6 +330,37 @@ def test_kernel_agrees_with_numpy_through_a_flip(rig4):
     assert flips >= 2
 
 
+def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
+    """Feet 6 cm apart sideways (a narrow gait), tracked the wrong way round: under
+    flip_lateral_m, so only the slight-contradiction score (drift_*) can flip them. Both
+    paths flip on the same frame, the drift_frames-th frame with a prediction; with the
+    labels right, or with that score off, nothing flips."""
+    points = dict(POINTS)
+    points[LF], points[RF] = np.array([0.06, 0.03, 0.05]), np.array([-0.04, -0.03, 0.05])
+    cuffs = dict(CUFFS)
+    cuffs[LF], cuffs[RF] = np.array([-0.03, 0.03, 0.13]), np.array([-0.13, -0.03, 0.13])
+
+    def flip_frames(pred_feet, **config) -> list[int]:
+        fast = Associate().open(list(rig4), config=AssociateConfig(kernel="numba", **config))
+        ref = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy", **config))
+        pred = np.full((len(BLOBS), 3), np.nan)
+        pred[LH], pred[RH] = points[LH], points[RH]
+        pred[LF], pred[RF] = pred_feet
+        out = []
+        for f in range(70):
+            views = make_views(rig4, np.random.default_rng(f), points=points, cuffs=cuffs)
+            a = fast.process(views, TORSO, None if f == 0 else pred)
+            _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
+            if "flip:feet" in a.flags:
+                out.append(f)
+        return out
+
+    swapped = (points[RF], points[LF])
+    assert flip_frames(swapped)[0] == AssociateConfig().drift_frames
+    assert flip_frames(swapped, drift_frames=10_000) == []
+    assert flip_frames((points[LF], points[RF])) == []
+
+
 def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
     """The shared pair (Associate._shared_pair / _associate_kernels.shared_pair): feet
     passing each other, seen apart in one view only (see the test above), at several

@@ -367,15 +367,16 @@ def _dist_to(X, P, r):
 
 
 @_jit
-def decide(points, nfound, pred, feet, facing, disagree, track_gate, ambiguous, side_margin, grounded,
-           flip_lateral, flip_frames):
+def decide(points, nfound, pred, feet, facing, state, track_gate, ambiguous, side_margin, grounded,
+           flip_lateral, flip_frames, drift_lateral, drift_frames):
     """Associate._decide and _standing_check: whether points[0] must be the *right*
     one (swap the slots).
 
     points (2, 3) m, nfound >= 1 of them; pred (2, 3) the pair's predictions (NaN rows:
     unknown; all NaN: none); feet: the pair is the feet (the sideways test and the
-    standing check); facing (3,) or NaN; disagree: the standing check's count of
-    contradicting frames. Returns (swap, flag code FLAG_*, disagree).
+    standing check); facing (3,) or NaN; state (2,) int64, the standing check's two
+    counts (frames in a row of a clear contradiction; the slight-contradiction score),
+    updated in place. Returns (swap, flag code FLAG_*).
     """
     X0 = points[0]
     X1 = points[1]
@@ -399,7 +400,7 @@ def decide(points, nfound, pred, feet, facing, disagree, track_gate, ambiguous, 
                     if abs(lateral) > side_margin:
                         result = lateral < 0
                 if not (feet and face):
-                    return result, FLAG_NONE, disagree
+                    return result, FLAG_NONE
                 # the standing check
                 if result:
                     L, R = X1, X0
@@ -407,26 +408,33 @@ def decide(points, nfound, pred, feet, facing, disagree, track_gate, ambiguous, 
                     L, R = X0, X1
                 top = R[2] if R[2] > L[2] else L[2]  # Python's max
                 if top > grounded:
-                    return result, FLAG_NONE, disagree  # judge the sides only with both feet on the floor
-                if (L[0] - R[0]) * l0 + (L[1] - R[1]) * l1 < -flip_lateral:
-                    disagree += 1
+                    return result, FLAG_NONE  # judge the sides only with both feet on the floor
+                side = (L[0] - R[0]) * l0 + (L[1] - R[1]) * l1
+                if side < -flip_lateral:
+                    state[0] += 1
                 else:
-                    disagree = 0
-                if disagree >= flip_frames:
-                    return not result, FLAG_FLIP, 0
-                return result, FLAG_NONE, disagree
+                    state[0] = 0
+                if side < -drift_lateral:
+                    state[1] += 1
+                elif side > drift_lateral and state[1] > 0:
+                    state[1] -= 1
+                if state[0] >= flip_frames or state[1] >= drift_frames:
+                    state[0] = 0
+                    state[1] = 0
+                    return not result, FLAG_FLIP
+                return result, FLAG_NONE
         else:
             d0 = _dist_to(X0, pred, 0)
             d1 = _dist_to(X0, pred, 1)
             lo = d1 if d1 < d0 else d0
             if lo < track_gate:
-                return d1 < d0, FLAG_NONE, disagree
+                return d1 < d0, FLAG_NONE
     # initialisation: from the facing
     if face and nfound == 2:
-        return (X0[0] - X1[0]) * l0 + (X0[1] - X1[1]) * l1 < 0, FLAG_INIT, disagree
+        return (X0[0] - X1[0]) * l0 + (X0[1] - X1[1]) * l1 < 0, FLAG_INIT
     if nfound == 2:
-        return False, FLAG_INIT_UNSURE, disagree
-    return False, FLAG_NONE, disagree
+        return False, FLAG_INIT_UNSURE
+    return False, FLAG_NONE
 
 
 @_jit

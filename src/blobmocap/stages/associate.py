@@ -23,8 +23,15 @@ candidates: sock regions); the labels are decided once, in 3-D:
    point (foot centre minus its cuff, the trouser hem, in 3-D), and the subject's left
    is ``up x forward`` of that (hands take the same facing; the seed assumes an
    uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
-   the first frame, is labelled again from the first facing). A standing check swaps the feet when their
-   labels contradict the facing for ``flip_frames`` frames in a row.
+   the first frame, is labelled again from the first facing). A standing check swaps the
+   feet (both on the floor) when their labels contradict the facing clearly
+   (``flip_lateral_m``) for ``flip_frames`` frames in a row, or slightly but lastingly:
+   a score counts up on every frame with the left foot ``drift_lateral_m`` on the right
+   and down on every frame with it that far on the left, and swaps at ``drift_frames``.
+   A narrow gait puts the feet 6 cm apart sideways: labels swapped where such feet
+   merged in the views never contradict by 10 cm, but do by 3 cm on most frames (the
+   Bandai dataset-1 walk of ``bench/accuracy.py --held-out --seed 1``; no other session
+   of the benchmark, seeds 0 and 1, changes).
 
 The stage returns, per view, a Blobs2D whose hand and foot entries are the
 supporting candidates (NaN where a view supports neither), so the 3DPM (Fuse3D) fuses
@@ -70,6 +77,11 @@ class AssociateConfig:
     track_gate_m: float = 0.35  # a point farther than this from a prediction is not it
     flip_frames: int = 15
     flip_lateral_m: float = 0.10  # the left foot this far on the right contradicts the facing
+    #: a slight contradiction that lasts: each grounded frame with the left foot this far
+    #: on the right scores 1, each with it this far on the left takes 1 off (not below 0);
+    #: the feet swap at drift_frames (a narrow gait's feet, under flip_lateral_m apart)
+    drift_lateral_m: float = 0.03
+    drift_frames: int = 30
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
@@ -152,7 +164,9 @@ class Associate:
             except ImportError:  # as Track2D: the numpy path
                 self._ak = None
         self.scale = height_m / 1.70
-        self._disagree = 0
+        # the standing check's counts: frames in a row of a clear contradiction, and the
+        # score of slight ones (AssociateConfig.drift_*)
+        self._disagree = np.zeros(2, dtype=np.int64)
         self._facing = np.full(3, np.nan)
         # pairs whose left/right was guessed without a facing (the first frames): decided
         # again from the facing as soon as there is one
@@ -192,7 +206,8 @@ class Associate:
         pts, sup, nf = self._ak.support_points(P, uv, n, X, 10.0, 0.08, o, d, rows)
         self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1, False)
         self._ak.facing_from(pts, sup, nf, n, o, cuff_d, 0.15)
-        self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, 0, 0.35, 0.06, 0.06, 0.15, 0.1, 15)
+        self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, np.zeros(2, dtype=np.int64), 0.35, 0.06, 0.06, 0.15, 0.1, 15,
+                        0.03, 30)
         B = len(BLOB_INDEX)
         out_uv, out_cnt = np.full((C, B, 2), np.nan), np.zeros((C, B), np.int64)
         cuv, ccnt, count = np.full((C, 4, 2), np.nan), np.zeros((C, 4), np.int64), np.zeros((C, 1), np.int64)
@@ -334,10 +349,11 @@ class Associate:
             # a pair guessed before there was a facing is decided from the first one
             # (as _decide: no prediction then)
             relabel = self._unsure[name] and nf == 2 and bool(np.all(np.isfinite(facing_now)))
-            swap, flag, self._disagree = ak.decide(
+            swap, flag = ak.decide(
                 pts, nf, _NAN23 if pred is None or relabel else pred[[a, b]], name == "feet", facing_now, self._disagree,
                 float(cfg.track_gate_m), float(cfg.ambiguous_m), float(cfg.side_margin_m),
-                float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), int(cfg.flip_frames))
+                float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), int(cfg.flip_frames),
+                float(cfg.drift_lateral_m * self.scale), int(cfg.drift_frames))
             if flag != ak.FLAG_NONE:
                 flags.append(_FLAG_NAMES[flag] + name)
             if flag == ak.FLAG_INIT:
@@ -628,11 +644,18 @@ class Associate:
         if max(L[2], R[2]) > self.cfg.grounded_m * self.scale:
             return swap  # judge the sides only with both feet on the floor
         left = np.cross([0.0, 0.0, 1.0], facing)
-        # only a clear contradiction counts: in a stride the feet are fore and aft, and
-        # their sideways order says little
-        self._disagree = self._disagree + 1 if (L - R) @ left < -self.cfg.flip_lateral_m * self.scale else 0
-        if self._disagree >= self.cfg.flip_frames:
-            self._disagree = 0
+        # only a clear contradiction counts at once: in a stride the feet are fore and aft,
+        # and their sideways order says little; a slight one counts when it lasts (a
+        # narrow gait puts the feet only a few cm apart sideways)
+        side = float((L - R) @ left)
+        self._disagree[0] = self._disagree[0] + 1 if side < -self.cfg.flip_lateral_m * self.scale else 0
+        drift = self.cfg.drift_lateral_m * self.scale
+        if side < -drift:
+            self._disagree[1] += 1
+        elif side > drift and self._disagree[1] > 0:
+            self._disagree[1] -= 1
+        if self._disagree[0] >= self.cfg.flip_frames or self._disagree[1] >= self.cfg.drift_frames:
+            self._disagree[:] = 0
             flags.append("flip:feet")
             return not swap
         return swap
