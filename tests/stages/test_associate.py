@@ -361,6 +361,36 @@ def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
     assert flip_frames((points[LF], points[RF])) == []
 
 
+def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
+    """Hands tracked the wrong way round, one behind the trunk: the hand labelled left is
+    beyond the torso on the right and not in front of it, which the arm cannot do. Both
+    paths swap them ("flip:hands") on the same frame, the hand_flip_frames-th with a
+    prediction. Crossed arms, hands across in front of the chest, are left alone."""
+
+    def flips(left_hand, right_hand, pred_hands) -> list[int]:
+        points = dict(POINTS)
+        points[LH], points[RH] = left_hand, right_hand
+        cuffs = dict(CUFFS)
+        cuffs[LH], cuffs[RH] = left_hand + [0.0, -0.05, 0.06], right_hand + [0.0, 0.05, 0.06]
+        fast, ref = _pair(rig4)
+        pred = np.full((len(BLOBS), 3), np.nan)
+        pred[LF], pred[RF] = points[LF], points[RF]
+        pred[LH], pred[RH] = pred_hands
+        out = []
+        for f in range(40):
+            views = make_views(rig4, np.random.default_rng(f), points=points, cuffs=cuffs)
+            a = fast.process(views, TORSO, None if f == 0 else pred)
+            _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
+            out += [f] if "flip:hands" in a.flags else []
+        return out
+
+    behind, beside = np.array([-0.20, 0.20, 0.95]), np.array([0.0, -0.25, 1.0])  # left, right
+    assert flips(behind, beside, (beside, behind))[0] == AssociateConfig().hand_flip_frames
+    assert flips(behind, beside, (behind, beside)) == []
+    crossed_left, crossed_right = np.array([0.30, -0.18, 1.15]), np.array([0.28, 0.18, 1.25])
+    assert flips(crossed_left, crossed_right, (crossed_left, crossed_right)) == []
+
+
 def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
     """The shared pair (Associate._shared_pair / _associate_kernels.shared_pair): feet
     passing each other, seen apart in one view only (see the test above), at several

@@ -31,7 +31,9 @@ candidates: sock regions); the labels are decided once, in 3-D:
    A narrow gait puts the feet 6 cm apart sideways: labels swapped where such feet
    merged in the views never contradict by 10 cm, but do by 3 cm on most frames (the
    Bandai dataset-1 walk of ``bench/accuracy.py --held-out --seed 1``; no other session
-   of the benchmark, seeds 0 and 1, changes).
+   of the benchmark, seeds 0 and 1, changes). The hands have a side check of their own
+   (``_hands_check``): a hand beyond the torso on the other side and not in front of it
+   for ``hand_flip_frames`` frames in a row is the other hand.
 
 The stage returns, per view, a Blobs2D whose hand and foot entries are the
 supporting candidates (NaN where a view supports neither), so the 3DPM (Fuse3D) fuses
@@ -82,6 +84,11 @@ class AssociateConfig:
     #: the feet swap at drift_frames (a narrow gait's feet, under flip_lateral_m apart)
     drift_lateral_m: float = 0.03
     drift_frames: int = 30
+    #: a hand this far beyond the torso blob on the other side, and less than hand_front_m
+    #: in front of it, is on the wrong side; hand_flip_frames such frames swap the hands
+    hand_cross_m: float = 0.10
+    hand_front_m: float = 0.10
+    hand_flip_frames: int = 15
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
@@ -167,6 +174,7 @@ class Associate:
         # the standing check's counts: frames in a row of a clear contradiction, and the
         # score of slight ones (AssociateConfig.drift_*)
         self._disagree = np.zeros(2, dtype=np.int64)
+        self._hands_wrong = 0  # frames in a row with a hand on the wrong side (_hands_check)
         self._facing = np.full(3, np.nan)
         # pairs whose left/right was guessed without a facing (the first frames): decided
         # again from the facing as soon as there is one
@@ -282,6 +290,8 @@ class Associate:
             if len(found) == 0:
                 continue
             swap = self._decide([X for X, _ in found], None if pred is None else pred[[a, b]], facing_now, name, flags)
+            if name == "hands" and len(found) == 2:
+                swap = self._hands_check(found[0][0], found[1][0], torso, facing_now, flags, swap)
             if swap:
                 _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb)
         return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
@@ -360,6 +370,8 @@ class Associate:
                 self._unsure[name] = False
             elif flag == ak.FLAG_INIT_UNSURE:
                 self._unsure[name] = True
+            if name == "hands" and nf == 2:
+                swap = self._hands_check(pts[0], pts[1], torso, facing_now, flags, bool(swap))
             ak.assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, pts, sup, nf, a, b, ca, cb,
                       bool(swap))
         return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
@@ -657,6 +669,42 @@ class Associate:
         if self._disagree[0] >= self.cfg.flip_frames or self._disagree[1] >= self.cfg.drift_frames:
             self._disagree[:] = 0
             flags.append("flip:feet")
+            return not swap
+        return swap
+
+
+    def _hands_check(self, X0, X1, torso, facing, flags, swap: bool) -> bool:
+        """The hands' side check (both paths): whether to swap the hands' slots, given the
+        decision ``swap`` for the points X0, X1 (3,) m.
+
+        A hand cannot cross the body's midline behind or beside the trunk: the arm would
+        pass through it. So a hand more than ``hand_cross_m`` beyond the torso blob on the
+        other side, and less than ``hand_front_m`` in front of it, is the other hand.
+        Crossed arms reach across in front. When that holds of the labels for
+        ``hand_flip_frames`` frames in a row, and not of the labels swapped, the hands are
+        swapped (flag ``flip:hands``): labels taken from the facing where one hand was
+        behind the back and one in front, with the two 65 cm apart fore and aft and 16 cm
+        sideways, are otherwise kept while both are tracked.
+        """
+        cfg = self.cfg
+        if not (np.all(np.isfinite(torso)) and np.all(np.isfinite(facing))):
+            self._hands_wrong = 0
+            return swap
+        left = np.cross([0.0, 0.0, 1.0], facing)
+        L, R = (X1, X0) if swap else (X0, X1)
+        cross, front = cfg.hand_cross_m * self.scale, cfg.hand_front_m * self.scale
+
+        def wrong(X, side: float) -> bool:  # side: +1 for the left hand
+            rel = X - torso
+            return bool(side * float(rel @ left) < -cross and float(rel @ facing) < front)
+
+        if (wrong(L, 1.0) or wrong(R, -1.0)) and not (wrong(R, 1.0) or wrong(L, -1.0)):
+            self._hands_wrong += 1
+        else:
+            self._hands_wrong = 0
+        if self._hands_wrong >= cfg.hand_flip_frames:
+            self._hands_wrong = 0
+            flags.append("flip:hands")
             return not swap
         return swap
 
