@@ -217,6 +217,7 @@ def test_labels_guessed_without_a_facing_are_decided_at_the_first_facing(rig4, k
 
 def _assert_same(fast, ref) -> None:
     assert fast.flags == ref.flags
+    assert fast.relabel == ref.relabel
     np.testing.assert_array_equal(fast.uv, ref.uv)
     np.testing.assert_array_equal(fast.count, ref.count)
     np.testing.assert_array_equal(fast.reliability, ref.reliability)
@@ -353,6 +354,10 @@ def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
             _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
             if "flip:feet" in a.flags:
                 out.append(f)
+                # wrong since the first frame with the prediction: frames 1 .. f - 1
+                assert a.relabel == (("feet", f - 1),) if not out[:-1] else a.relabel[0][0] == "feet"
+            else:
+                assert a.relabel == ()
         return out
 
     swapped = (points[RF], points[LF])
@@ -382,6 +387,9 @@ def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
             a = fast.process(views, TORSO, None if f == 0 else pred)
             _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
             out += [f] if "flip:hands" in a.flags else []
+            # on the wrong side for the frames of the run before this one
+            n = AssociateConfig().hand_flip_frames - 1
+            assert a.relabel == ((("hands", n),) if "flip:hands" in a.flags else ())
         return out
 
     behind, beside = np.array([-0.20, 0.20, 0.95]), np.array([0.0, -0.25, 1.0])  # left, right

@@ -240,7 +240,7 @@ class FramePipeline:
         b3, merged = self.split_feet.process(b3)
         flags.extend(merged)
         mask = self.fuse_blobs.last_mask[:nb]  # bit c: camera c's ray was used
-        return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask)
+        return Perceived(views, assoc.blobs, b3, cuffs, tuple(flags), mask, assoc.relabel)
 
     @staticmethod
     def hints_of(cuffs: Blobs3D) -> np.ndarray:
@@ -262,6 +262,107 @@ class Perceived:
     cuffs3d: Blobs3D
     flags: tuple[str, ...]
     view_mask: np.ndarray
+    #: Associated.relabel: (pair, n) for a pair a side check swapped on this frame, whose
+    #: labels were already wrong on the n frames before
+    relabel: tuple[tuple[str, int], ...] = ()
+
+
+#: Per pair: the two blob rows and the two cuff rows that a relabel exchanges.
+_RELABEL_ROWS = {
+    "hands": ((BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]), (0, 1)),
+    "feet": ((BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]), (2, 3)),
+}
+
+
+def _exchanged(a: np.ndarray, i: int, j: int) -> np.ndarray:
+    """A copy of ``a`` with rows (or entries) i and j exchanged."""
+    out = a.copy()
+    out[[i, j]] = a[[j, i]]
+    return out
+
+
+class _PassOne:
+    """What the perception pass keeps of every frame, and its three CSV files.
+
+    Rows are written as frames come (a kill leaves every frame processed so far). A side
+    check of the association can find, frames later, that a pair's labels had been
+    swapped for a while (Associated.relabel); :meth:`relabel` exchanges the pair on those
+    frames here, and :meth:`rewrite` writes the files again at the end of the pass, so
+    that blobs2d/blobs3d/cuffs3d.csv and the pose pass see the same, corrected, labels.
+    """
+
+    def __init__(self, out: Path, fps: float) -> None:
+        from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+        from blobmocap.stages.track2d import CUFFS  # noqa: PLC0415
+
+        self.out, self.fps = out, fps
+        self._columns = {
+            "blobs2d.csv": ["frame", "camera", *[f"{b}_{k}" for b in BLOBS for k in ("u", "v", "count", "R")]],
+            "blobs3d.csv": ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS],
+                            *[f"{b}_viewmask" for b in BLOBS]],
+            "cuffs3d.csv": ["frame", "time_s", *xyz_columns(CUFFS), *[f"{c}_views" for c in CUFFS]],
+        }
+        self._writers = {name: CsvWriter(out / name, cols) for name, cols in self._columns.items()}
+        self.b3: list[Blobs3D] = []
+        self.cuffs: list[Blobs3D] = []
+        self.masks: list[np.ndarray] = []
+        self.blobs2d: list[list] = []
+        self.relabelled: list[tuple[str, int, int]] = []  # (pair, first frame, last frame)
+
+    def add(self, per: "Perceived") -> None:
+        self.b3.append(per.blobs3d)
+        self.cuffs.append(per.cuffs3d)
+        self.masks.append(per.view_mask)
+        self.blobs2d.append(list(per.blobs2d))
+        self._write(len(self.b3) - 1, self._writers)
+
+    def _write(self, f: int, writers) -> None:
+        t = f / self.fps
+        for bl in self.blobs2d[f]:
+            writers["blobs2d.csv"].write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
+        b3, cuffs = self.b3[f], self.cuffs[f]
+        writers["blobs3d.csv"].write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *self.masks[f].tolist()])
+        writers["cuffs3d.csv"].write([f, t, *cuffs.xyz.ravel(), *cuffs.views.tolist()])
+
+    def relabel(self, pair: str, first: int, stop: int) -> None:
+        """Exchange ``pair``'s left and right on frames first .. stop - 1."""
+        (i, j), (ci, cj) = _RELABEL_ROWS[pair]
+        for f in range(max(first, 0), stop):
+            b, c = self.b3[f], self.cuffs[f]
+            self.b3[f] = Blobs3D(b.frame, b.t_us, _exchanged(b.xyz, i, j), _exchanged(b.views, i, j),
+                                 _exchanged(b.held, i, j))
+            self.cuffs[f] = Blobs3D(c.frame, c.t_us, _exchanged(c.xyz, ci, cj), _exchanged(c.views, ci, cj),
+                                    _exchanged(c.held, ci, cj))
+            self.masks[f] = _exchanged(self.masks[f], i, j)
+            self.blobs2d[f] = [
+                Blobs2D(v.frame, v.t_us, v.camera, _exchanged(v.uv, i, j), _exchanged(v.count, i, j),
+                        _exchanged(v.reliability, i, j), v.flags)
+                for v in self.blobs2d[f]
+            ]
+        if stop > first:
+            self.relabelled.append((pair, max(first, 0), stop - 1))
+
+    def close(self) -> None:
+        for w in self._writers.values():
+            w.close()
+
+    def rewrite(self) -> None:
+        """Write the three files again from the kept (relabelled) frames, each to a
+        temporary file first and then in its place (a kill leaves the old file whole)."""
+        import os  # noqa: PLC0415
+
+        from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+
+        self.close()
+        tmp = {name: CsvWriter(self.out / f".{name}.tmp", cols) for name, cols in self._columns.items()}
+        try:
+            for f in range(len(self.b3)):
+                self._write(f, tmp)
+        finally:
+            for w in tmp.values():
+                w.close()
+        for name in self._columns:
+            os.replace(self.out / f".{name}.tmp", self.out / name)
 
 
 def _next_images(rig, iters, f: int, summary: "RunSummary") -> list:
@@ -314,7 +415,6 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
-    from blobmocap.stages.track2d import CUFFS  # noqa: PLC0415
 
     t_start = time.perf_counter()
     summary = RunSummary()
@@ -333,14 +433,9 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     out = paths.output
     out.mkdir(parents=True, exist_ok=True)
     fps = info.fps
-    w2d = CsvWriter(out / "blobs2d.csv", ["frame", "camera", *[f"{b}_{k}" for b in BLOBS for k in ("u", "v", "count", "R")]])
-    w3d = CsvWriter(
-        out / "blobs3d.csv",
-        ["frame", "time_s", *xyz_columns(BLOBS), *[f"{b}_views" for b in BLOBS], *[f"{b}_viewmask" for b in BLOBS]],
-    )
+    perception = _PassOne(out, fps)
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
-    wc = CsvWriter(out / "cuffs3d.csv", ["frame", "time_s", *xyz_columns(CUFFS), *[f"{c}_views" for c in CUFFS]])
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
     bvh = BvhWriter(out / "motion.bvh", dims, fps)
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
@@ -348,7 +443,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     all_joints = []
-    kept_b3, kept_hints, kept_rects, kept_blobs2d, kept_slices = [], [], [], [], []
+    kept_rects, kept_slices = [], []
     no_slice = np.full((len(rig), 4), np.nan)
     cams = list(rig)
     try:
@@ -363,12 +458,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             b3 = per.blobs3d
             if np.all(b3.views == 0):
                 summary.count("frames_without_3d")
-            t = f / fps
-            for bl in per.blobs2d:
-                w2d.write([f, bl.camera, *np.column_stack([bl.uv, bl.count, bl.reliability]).ravel()])
-            w3d.write([f, t, *b3.xyz.ravel(), *b3.views.tolist(), *per.view_mask.tolist()])
-            wc.write([f, t, *per.cuffs3d.xyz.ravel(), *per.cuffs3d.views.tolist()])
-            kept_b3.append(b3)
+            perception.add(per)
+            for pair, n in per.relabel:
+                # offline, the frames a side check found wrong are corrected too
+                perception.relabel(pair, f - n, f)
             # the shirt's width at shoulder level, for the shoulders' breadth (every
             # SLICE_EVERY-th frame is plenty for a statistic over the session)
             sl = no_slice
@@ -378,11 +471,17 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     if np.isfinite(row[2]):
                         ws.write([f, c.name, *row])
             kept_slices.append(sl)
-            kept_hints.append(pipe.hints_of(per.cuffs3d) if cfg.use_cuffs else np.full((4, 3), np.nan))
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
-                kept_blobs2d.append(per.blobs2d)
             summary.frames = f + 1
+        if perception.relabelled:
+            perception.rewrite()
+            for pair, first, last in perception.relabelled:
+                summary.count(f"relabelled:{pair}", last - first + 1)
+                summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (a side check found them swapped)")
+        kept_b3 = perception.b3
+        kept_hints = [pipe.hints_of(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
+        kept_blobs2d = perception.blobs2d
         # The subject's proportions, measured over the whole session (METHOD.md §5.2 asks
         # for lengths from a height or from the data; offline we can use all of it).
         if kept_b3:
@@ -410,7 +509,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                         if f == n_frames // 2:
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
     finally:
-        for w in (w2d, w3d, wj, wp, wc, ws):
+        perception.close()
+        for w in (wj, wp, ws):
             w.close()
         bvh.close()
         trc.close()

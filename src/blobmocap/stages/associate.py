@@ -107,7 +107,7 @@ class Associated:
     restacking of the Blobs2D): uv (C, B, 2) px, count (C, B), reliability (C, B); a
     missing view's rows are NaN / 0 / 0. points (4, 3) m: the association's 3-D hands
     and feet (left_hand, right_hand, left_foot, right_foot; NaN where not found), before
-    the fusion (for tests and diagnostics)."""
+    the fusion (for tests and diagnostics). relabel: see the field."""
 
     blobs: list[Blobs2D | None]
     cuffs_uv: np.ndarray
@@ -118,6 +118,10 @@ class Associated:
     count: np.ndarray
     reliability: np.ndarray
     points: np.ndarray
+    #: (pair, n) for each pair ("hands", "feet") that a side check swapped on this frame:
+    #: its labels were, by that check's evidence, already wrong on the n frames before
+    #: (an offline caller can swap them there too)
+    relabel: tuple[tuple[str, int], ...] = ()
 
 
 class _Rays:
@@ -175,6 +179,11 @@ class Associate:
         # score of slight ones (AssociateConfig.drift_*)
         self._disagree = np.zeros(2, dtype=np.int64)
         self._hands_wrong = 0  # frames in a row with a hand on the wrong side (_hands_check)
+        # frames processed, the frame each side check's evidence began on, and this
+        # frame's relabels (Associated.relabel)
+        self._frame = 0
+        self._since = {"clear": 0, "drift": 0, "hands": 0}
+        self._relabel: list[tuple[str, int]] = []
         self._facing = np.full(3, np.nan)
         # pairs whose left/right was guessed without a facing (the first frames): decided
         # again from the facing as soon as there is one
@@ -228,9 +237,10 @@ class Associate:
     def process(self, views: Sequence[Tracked2D | None], torso: np.ndarray, pred: np.ndarray | None) -> Associated:
         """views: per camera; torso: (3,) fused torso blob (m, NaN if unknown);
         pred: (B, 3) predicted 3-D blobs for this frame (NaN = unknown) or None."""
-        if self._ak is not None:
-            return self._process_numba(views, torso, pred)
-        return self._process_numpy(views, torso, pred)
+        self._relabel = []
+        out = self._process_numba(views, torso, pred) if self._ak is not None else self._process_numpy(views, torso, pred)
+        self._frame += 1
+        return out
 
     def _outputs(self, views):
         """Camera-first copies of the views' blobs with the hands and feet cleared (a
@@ -255,7 +265,9 @@ class Associate:
             bl = views[v].blobs
             blobs[v] = Blobs2D(bl.frame, bl.t_us, bl.camera, out_uv[v], out_cnt[v], rel[v], bl.flags)
         # a missing view's cuffs stay NaN / 0, as before
-        return Associated(blobs, cuv, ccnt, self._facing.copy(), tuple(flags), out_uv, out_cnt, rel, points)
+        return Associated(
+            blobs, cuv, ccnt, self._facing.copy(), tuple(flags), out_uv, out_cnt, rel, points, tuple(self._relabel)
+        )
 
     def _process_numpy(self, views, torso, pred) -> Associated:
         """The reference path (AssociateConfig(kernel="numpy"))."""
@@ -359,6 +371,7 @@ class Associate:
             # a pair guessed before there was a facing is decided from the first one
             # (as _decide: no prediction then)
             relabel = self._unsure[name] and nf == 2 and bool(np.all(np.isfinite(facing_now)))
+            before = self._disagree.copy()
             swap, flag = ak.decide(
                 pts, nf, _NAN23 if pred is None or relabel else pred[[a, b]], name == "feet", facing_now, self._disagree,
                 float(cfg.track_gate_m), float(cfg.ambiguous_m), float(cfg.side_margin_m),
@@ -366,6 +379,8 @@ class Associate:
                 float(cfg.drift_lateral_m * self.scale), int(cfg.drift_frames))
             if flag != ak.FLAG_NONE:
                 flags.append(_FLAG_NAMES[flag] + name)
+            if name == "feet":
+                self._note_feet(before, self._disagree, flag == ak.FLAG_FLIP)
             if flag == ak.FLAG_INIT:
                 self._unsure[name] = False
             elif flag == ak.FLAG_INIT_UNSURE:
@@ -660,17 +675,38 @@ class Associate:
         # and their sideways order says little; a slight one counts when it lasts (a
         # narrow gait puts the feet only a few cm apart sideways)
         side = float((L - R) @ left)
+        before = self._disagree.copy()
         self._disagree[0] = self._disagree[0] + 1 if side < -self.cfg.flip_lateral_m * self.scale else 0
         drift = self.cfg.drift_lateral_m * self.scale
         if side < -drift:
             self._disagree[1] += 1
         elif side > drift and self._disagree[1] > 0:
             self._disagree[1] -= 1
-        if self._disagree[0] >= self.cfg.flip_frames or self._disagree[1] >= self.cfg.drift_frames:
+        flip = bool(self._disagree[0] >= self.cfg.flip_frames or self._disagree[1] >= self.cfg.drift_frames)
+        if flip:
             self._disagree[:] = 0
+        self._note_feet(before, self._disagree, flip)
+        if flip:
             flags.append("flip:feet")
             return not swap
         return swap
+
+    def _note_feet(self, before: np.ndarray, after: np.ndarray, flipped: bool) -> None:
+        """Both paths, after the standing check: note the frame each count started on
+        (0 → 1), and on a flip the frames it covered (Associated.relabel): back to the
+        start of the count that fired (of both, the earlier)."""
+        frame = self._frame
+        if flipped:
+            starts = [
+                frame if before[k] == 0 else self._since[key]
+                for k, key, limit in ((0, "clear", self.cfg.flip_frames), (1, "drift", self.cfg.drift_frames))
+                if before[k] + 1 >= limit
+            ]
+            self._relabel.append(("feet", frame - min(starts, default=frame)))
+            return
+        for k, key in ((0, "clear"), (1, "drift")):
+            if before[k] == 0 and after[k] > 0:
+                self._since[key] = frame
 
 
     def _hands_check(self, X0, X1, torso, facing, flags, swap: bool) -> bool:
@@ -699,12 +735,15 @@ class Associate:
             return bool(side * float(rel @ left) < -cross and float(rel @ facing) < front)
 
         if (wrong(L, 1.0) or wrong(R, -1.0)) and not (wrong(R, 1.0) or wrong(L, -1.0)):
+            if self._hands_wrong == 0:
+                self._since["hands"] = self._frame
             self._hands_wrong += 1
         else:
             self._hands_wrong = 0
         if self._hands_wrong >= cfg.hand_flip_frames:
             self._hands_wrong = 0
             flags.append("flip:hands")
+            self._relabel.append(("hands", self._frame - self._since["hands"]))
             return not swap
         return swap
 
@@ -761,7 +800,7 @@ def clear_of_head(
         None if b is None else Blobs2D(b.frame, b.t_us, b.camera, uv[v], count[v], rel[v], b.flags)
         for v, b in enumerate(assoc.blobs)
     ]
-    out = Associated(blobs, cuv, ccnt, assoc.facing, assoc.flags, uv, count, rel, points)
+    out = Associated(blobs, cuv, ccnt, assoc.facing, assoc.flags, uv, count, rel, points, assoc.relabel)
     return out, tuple(f"at_head:{BLOBS[blob]}" for _, blob in drop)
 
 
