@@ -387,8 +387,9 @@ def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
             a = fast.process(views, TORSO, None if f == 0 else pred)
             _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
             out += [f] if "flip:hands" in a.flags else []
-            # on the wrong side for the frames of the run before this one
-            n = AssociateConfig().hand_flip_frames - 1
+            # relabel offline: the first flip goes back to frame 0, the labelling from
+            # the facing just before the run; a later one to the start of its run
+            n = f if len(out) == 1 else AssociateConfig().hand_flip_frames - 1
             assert a.relabel == ((("hands", n),) if "flip:hands" in a.flags else ())
         return out
 

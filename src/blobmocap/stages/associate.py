@@ -183,6 +183,7 @@ class Associate:
         # frame's relabels (Associated.relabel)
         self._frame = 0
         self._since = {"clear": 0, "drift": 0, "hands": 0}
+        self._last_init = {name: -(10**9) for name in _PAIRS}  # the frame a pair was last labelled from the facing
         self._relabel: list[tuple[str, int]] = []
         self._facing = np.full(3, np.nan)
         # pairs whose left/right was guessed without a facing (the first frames): decided
@@ -383,6 +384,7 @@ class Associate:
                 self._note_feet(before, self._disagree, flag == ak.FLAG_FLIP)
             if flag == ak.FLAG_INIT:
                 self._unsure[name] = False
+                self._last_init[name] = self._frame
             elif flag == ak.FLAG_INIT_UNSURE:
                 self._unsure[name] = True
             if name == "hands" and nf == 2:
@@ -658,6 +660,7 @@ class Associate:
             left = np.cross([0.0, 0.0, 1.0], facing)
             flags.append(f"init:{name}")
             self._unsure[name] = False
+            self._last_init[name] = self._frame
             return bool((found[0] - found[1]) @ left < 0)
         if len(found) == 2:
             flags.append(f"init-unsure:{name}")
@@ -720,7 +723,9 @@ class Associate:
         ``hand_flip_frames`` frames in a row, and not of the labels swapped, the hands are
         swapped (flag ``flip:hands``): labels taken from the facing where one hand was
         behind the back and one in front, with the two 65 cm apart fore and aft and 16 cm
-        sideways, are otherwise kept while both are tracked.
+        sideways, are otherwise kept while both are tracked. The frames to relabel
+        offline (``Associated.relabel``) go back to the run's start, or to the pair's last
+        labelling from the facing when that came at most ``hand_flip_frames`` before it.
         """
         cfg = self.cfg
         if not (np.all(np.isfinite(torso)) and np.all(np.isfinite(facing))):
@@ -743,7 +748,12 @@ class Associate:
         if self._hands_wrong >= cfg.hand_flip_frames:
             self._hands_wrong = 0
             flags.append("flip:hands")
-            self._relabel.append(("hands", self._frame - self._since["hands"]))
+            start = self._since["hands"]
+            if start - cfg.hand_flip_frames <= self._last_init["hands"] < start:
+                # labelled from the facing shortly before, and only tracked since: that
+                # labelling is what went wrong
+                start = self._last_init["hands"]
+            self._relabel.append(("hands", self._frame - start))
             return not swap
         return swap
 
