@@ -728,16 +728,18 @@ class Associate:
         labelling from the facing when that came at most ``hand_flip_frames`` before it.
         """
         cfg = self.cfg
-        if not (np.all(np.isfinite(torso)) and np.all(np.isfinite(facing))):
+        # Python floats: a handful of products per frame, cheaper than numpy on 3-vectors
+        t0, t1 = float(torso[0]), float(torso[1])
+        f0, f1 = float(facing[0]), float(facing[1])
+        if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(f0) and math.isfinite(f1)):
             self._hands_wrong = 0
             return swap
-        left = np.cross([0.0, 0.0, 1.0], facing)
         L, R = (X1, X0) if swap else (X0, X1)
         cross, front = cfg.hand_cross_m * self.scale, cfg.hand_front_m * self.scale
 
-        def wrong(X, side: float) -> bool:  # side: +1 for the left hand
-            rel = X - torso
-            return bool(side * float(rel @ left) < -cross and float(rel @ facing) < front)
+        def wrong(X, side: float) -> bool:  # side: +1 for the left hand; left = up x facing
+            r0, r1 = float(X[0]) - t0, float(X[1]) - t1
+            return side * (f0 * r1 - f1 * r0) < -cross and f0 * r0 + f1 * r1 < front
 
         if (wrong(L, 1.0) or wrong(R, -1.0)) and not (wrong(R, 1.0) or wrong(L, -1.0)):
             if self._hands_wrong == 0:
