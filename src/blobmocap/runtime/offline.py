@@ -15,11 +15,14 @@ frame, writing blobs2d / blobs3d / cuffs3d, and on every ``SLICE_EVERY``-th fram
 shirt's width at shoulder level in each view (stages/shoulder_slice.py, slices.csv); then
 the IK, with the subject's proportions measured from the whole session
 (``PoseStage.calibrate``, the shoulders' breadth from those widths), writing joints, pose,
-BVH and TRC. The live runtime will do it in one pass (the stage estimates over its first
+BVH and TRC. Between the two, frames that a side check of the association found with a
+pair's left and right swapped (``Associated.relabel``) are exchanged back, and the three
+perception files written again (``_PassOne``). The live runtime will do it in one pass (the stage estimates over its first
 frames), as ``FramePipeline.process`` does.
 
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
-killed run keeps what it finished; motion.c3d and summary.json are written at the end.
+killed run keeps what it finished (the perception files as decided live, before any
+relabel); motion.c3d and summary.json are written at the end.
 """
 
 from __future__ import annotations
