@@ -331,6 +331,20 @@ def test_kernel_agrees_with_numpy_through_a_flip(rig4):
     assert flips >= 2
 
 
+def _tracked_both(rig, points, cuffs, pred, frames: int, **config):
+    """Both paths through ``frames`` frames of the scene ``points``/``cuffs``: the first
+    without a prediction, the rest with ``pred``; yields the numba path's Associated
+    after checking the numpy path's is the same."""
+    fast = Associate().open(list(rig), config=AssociateConfig(kernel="numba", **config))
+    ref = Associate().open(list(rig), config=AssociateConfig(kernel="numpy", **config))
+    assert fast._ak is not None and ref._ak is None
+    for f in range(frames):
+        views = make_views(rig, np.random.default_rng(f), points=points, cuffs=cuffs)
+        a = fast.process(views, TORSO, None if f == 0 else pred)
+        _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
+        yield a
+
+
 def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
     """Feet 6 cm apart sideways (a narrow gait), tracked the wrong way round: under
     flip_lateral_m, so only the slight-contradiction score (drift_*) can flip them. Both
@@ -342,16 +356,11 @@ def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
     cuffs[LF], cuffs[RF] = np.array([-0.03, 0.03, 0.13]), np.array([-0.13, -0.03, 0.13])
 
     def flip_frames(pred_feet, **config) -> list[int]:
-        fast = Associate().open(list(rig4), config=AssociateConfig(kernel="numba", **config))
-        ref = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy", **config))
         pred = np.full((len(BLOBS), 3), np.nan)
         pred[LH], pred[RH] = points[LH], points[RH]
         pred[LF], pred[RF] = pred_feet
         out = []
-        for f in range(70):
-            views = make_views(rig4, np.random.default_rng(f), points=points, cuffs=cuffs)
-            a = fast.process(views, TORSO, None if f == 0 else pred)
-            _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
+        for f, a in enumerate(_tracked_both(rig4, points, cuffs, pred, 70, **config)):
             if "flip:feet" in a.flags:
                 out.append(f)
                 # wrong since the first frame with the prediction: frames 1 .. f - 1
@@ -377,15 +386,11 @@ def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
         points[LH], points[RH] = left_hand, right_hand
         cuffs = dict(CUFFS)
         cuffs[LH], cuffs[RH] = left_hand + [0.0, -0.05, 0.06], right_hand + [0.0, 0.05, 0.06]
-        fast, ref = _pair(rig4)
         pred = np.full((len(BLOBS), 3), np.nan)
         pred[LF], pred[RF] = points[LF], points[RF]
         pred[LH], pred[RH] = pred_hands
         out = []
-        for f in range(40):
-            views = make_views(rig4, np.random.default_rng(f), points=points, cuffs=cuffs)
-            a = fast.process(views, TORSO, None if f == 0 else pred)
-            _assert_same(a, ref.process(views, TORSO, None if f == 0 else pred))
+        for f, a in enumerate(_tracked_both(rig4, points, cuffs, pred, 40)):
             out += [f] if "flip:hands" in a.flags else []
             # relabel offline: the first flip goes back to frame 0, the labelling from
             # the facing just before the run; a later one to the start of its run
