@@ -711,7 +711,6 @@ class Associate:
             if before[k] == 0 and after[k] > 0:
                 self._since[key] = frame
 
-
     def _hands_check(self, X0, X1, torso, facing, flags, swap: bool) -> bool:
         """The hands' side check (both paths): whether to swap the hands' slots, given the
         decision ``swap`` for the points X0, X1 (3,) m.
