@@ -405,6 +405,32 @@ def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
     assert flips(crossed_left, crossed_right, (crossed_left, crossed_right)) == []
 
 
+def test_hands_side_score_counts_wrong_frames_and_is_worn_down_by_right_ones(rig4):
+    """_hands_check's score (subject facing +x, left = +y, torso at the origin): a runner's
+    hands tracked the wrong way round are on the wrong side behind the body on most frames,
+    not every one (a hand swinging forward says nothing), and still flip; frames where a
+    hand is behind the body on its own side take the score down again."""
+    stage = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy"))
+    torso, facing = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    behind_right, front_left = np.array([-0.05, -0.20, 1.0]), np.array([0.30, 0.05, 1.1])
+    behind_left = np.array([-0.05, 0.20, 1.0])
+    n = AssociateConfig().hand_flip_frames
+    flags: list[str] = []
+    # labelled (X0 = left): the "left" hand behind on the right, every other frame
+    for f in range(2 * n - 2):
+        wrong = f % 2 == 0
+        X0, X1 = (behind_right, front_left) if wrong else (front_left, front_left + [0.0, -0.3, 0.0])
+        assert stage._hands_check(X0, X1, torso, facing, flags, False) is False
+    assert not flags
+    assert stage._hands_check(behind_right, front_left, torso, facing, flags, False) is True  # the n-th
+    assert flags == ["flip:hands"]
+    # after the flip (the score at 0): wrong frames interleaved with right ones never reach it
+    for f in range(4 * n):
+        X0 = behind_right if f % 2 == 0 else behind_left
+        assert stage._hands_check(X0, front_left, torso, facing, flags, False) is False
+    assert flags == ["flip:hands"]
+
+
 def test_kernel_agrees_with_numpy_on_shared_feet(rig4):
     """The shared pair (Associate._shared_pair / _associate_kernels.shared_pair): feet
     passing each other, seen apart in one view only (see the test above), at several

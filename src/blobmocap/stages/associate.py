@@ -33,7 +33,8 @@ candidates: sock regions); the labels are decided once, in 3-D:
    Bandai dataset-1 walk of ``bench/accuracy.py --held-out --seed 1``; no other session
    of the benchmark, seeds 0 and 1, changes). The hands have a side check of their own
    (``_hands_check``): a hand beyond the torso on the other side and not in front of it
-   for ``hand_flip_frames`` frames in a row is the other hand.
+   is the other hand, once such frames outnumber those that bear the labels out by
+   ``hand_flip_frames``.
 
 The stage returns, per view, a Blobs2D whose hand and foot entries are the
 supporting candidates (NaN where a view supports neither), so the 3DPM (Fuse3D) fuses
@@ -85,7 +86,8 @@ class AssociateConfig:
     drift_lateral_m: float = 0.03
     drift_frames: int = 30
     #: a hand this far beyond the torso blob on the other side, and less than hand_front_m
-    #: in front of it, is on the wrong side; hand_flip_frames such frames swap the hands
+    #: in front of it, is on the wrong side: such a frame scores 1, one where only the
+    #: labels as they are fit takes 1 off; the hands swap at hand_flip_frames
     hand_cross_m: float = 0.10
     hand_front_m: float = 0.10
     hand_flip_frames: int = 15
@@ -178,7 +180,7 @@ class Associate:
         # the standing check's counts: frames in a row of a clear contradiction, and the
         # score of slight ones (AssociateConfig.drift_*)
         self._disagree = np.zeros(2, dtype=np.int64)
-        self._hands_wrong = 0  # frames in a row with a hand on the wrong side (_hands_check)
+        self._hands_wrong = 0  # the hands' side-check score (_hands_check)
         # frames processed, the frame each side check's evidence began on, and this
         # frame's relabels (Associated.relabel)
         self._frame = 0
@@ -718,12 +720,16 @@ class Associate:
         A hand cannot cross the body's midline behind or beside the trunk: the arm would
         pass through it. So a hand more than ``hand_cross_m`` beyond the torso blob on the
         other side, and less than ``hand_front_m`` in front of it, is the other hand.
-        Crossed arms reach across in front. When that holds of the labels for
-        ``hand_flip_frames`` frames in a row, and not of the labels swapped, the hands are
-        swapped (flag ``flip:hands``): labels taken from the facing where one hand was
-        behind the back and one in front, with the two 65 cm apart fore and aft and 16 cm
-        sideways, are otherwise kept while both are tracked. The frames to relabel
-        offline (``Associated.relabel``) go back to the run's start, or to the pair's last
+        Crossed arms reach across in front. A frame where that holds of the labels, and
+        not of the labels swapped, scores 1; one where it holds of the labels swapped
+        only (a hand where its own label fits and the other's cannot) takes 1 off, down
+        to 0; other frames leave the score. At ``hand_flip_frames`` the hands are swapped
+        (flag ``flip:hands``). Labels taken from the facing where one hand was behind the
+        back and one in front, 65 cm apart fore and aft and 16 cm sideways (CMU 131_01),
+        or where a runner's hands swung across (the Bandai dataset-2 run), are otherwise
+        kept while both are tracked; a runner's hand behind the body is on the wrong side
+        on most frames, not on every one. The frames to relabel offline
+        (``Associated.relabel``) go back to where the score started, or to the pair's last
         labelling from the facing when that came at most ``hand_flip_frames`` before it.
         """
         cfg = self.cfg
@@ -740,12 +746,14 @@ class Associate:
             r0, r1 = float(X[0]) - t0, float(X[1]) - t1
             return side * (f0 * r1 - f1 * r0) < -cross and f0 * r0 + f1 * r1 < front
 
-        if (wrong(L, 1.0) or wrong(R, -1.0)) and not (wrong(R, 1.0) or wrong(L, -1.0)):
+        as_labelled = wrong(L, 1.0) or wrong(R, -1.0)
+        as_swapped = wrong(R, 1.0) or wrong(L, -1.0)
+        if as_labelled and not as_swapped:
             if self._hands_wrong == 0:
                 self._since["hands"] = self._frame
             self._hands_wrong += 1
-        else:
-            self._hands_wrong = 0
+        elif as_swapped and not as_labelled and self._hands_wrong > 0:
+            self._hands_wrong -= 1  # a hand where only its own label fits: evidence for it
         if self._hands_wrong >= cfg.hand_flip_frames:
             self._hands_wrong = 0
             flags.append("flip:hands")
