@@ -189,8 +189,13 @@ class PoseConfig:
         to the shank in the leg's plane, which the swivel decides.
     leg_hint_other_foot : with ``hint_gate_m``, also drop an ankle cuff that lies nearer
         the other foot's blob than its own: the other leg's trouser hem, caught where the
-        feet pass close (crossing steps). (Not for the wrists: clasped hands put a cuff
-        next to the other hand legitimately.)
+        feet pass close (crossing steps). (Not so for the wrists: clasped hands put a
+        cuff next to the other hand legitimately.)
+    arm_hint_other_wrist_m : m or None. With ``hint_gate_m``, also drop a wrist cuff within
+        this of the other arm's wrist as solved the frame before: the other sleeve's cuff,
+        caught where the hands are clasped and one hand region is both (the cuff of the
+        seen hand's region can be the hidden hand's sleeve). Clasped wrists stay 10 cm and
+        more apart.
     estimate_torso_blob : estimate the torso blob's depth below the neck (shirt centroids).
     estimate_dims : measure the subject from the data (module docstring), starting from
         the dims given to :meth:`PoseStage.open`.
@@ -237,6 +242,7 @@ class PoseConfig:
     leg_hint_offset_m: float | None = None
     hint_gate_m: float | None = None
     leg_hint_other_foot: bool = False
+    arm_hint_other_wrist_m: float | None = None
     foot_hold_frames: int = 0
     max_iter: int = 8
     estimate_torso_blob: bool = False  # on in the offline runner: image blobs are shirt centroids
@@ -274,7 +280,7 @@ class PoseConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
-        for name in ("arm_hint_offset_m", "leg_hint_offset_m", "hint_gate_m"):
+        for name in ("arm_hint_offset_m", "leg_hint_offset_m", "hint_gate_m", "arm_hint_other_wrist_m"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
@@ -351,6 +357,7 @@ IMAGE_SETTINGS: dict = {
     "neck": "lean",
     "hint_gate_m": 0.04,
     "leg_hint_other_foot": True,
+    "arm_hint_other_wrist_m": 0.07,
     "foot_hold_frames": 15,
     "hint_swivel_weight": 0.25,
     "leg_hint_swivel_weight": 0.0,
@@ -465,6 +472,7 @@ class PoseStage:
         self._forward_now: np.ndarray | None = None
         self._foot_world = [(0.0, 0.0, 0.0)] * 2  # last hinted ankle -> foot blob, world
         self._foot_age = [10**9, 10**9]  # frames since
+        self._wrist_world: list[tuple | None] = [None, None]  # each arm's last solved wrist, m world
 
     # -- stage contract ---------------------------------------------------------
     def open(self, dims: BodyDims | None = None, config: PoseConfig | None = None) -> PoseStage:
@@ -853,7 +861,9 @@ class PoseStage:
             blob, hint = blobs[i], hint_rows[i]
             blob_ok = _finite(blob)
             hint_ok = hint is not None and _finite(hint)
-            if hint_ok and blob_ok and self._cuff_off(i, blob, hint, blobs[i ^ 1]):
+            if hint_ok and blob_ok and (
+                self._cuff_off(i, blob, hint, blobs[i ^ 1]) or self._cuff_at_other_wrist(i, hint, R, pelvis)
+            ):
                 # the blob alone serves (e.g. a sleeve ring that caught the shirt's body)
                 hint_ok = False
                 flags.append(f"hint_rejected:{ik.LIMB_NAMES[i]}")
@@ -910,6 +920,8 @@ class PoseStage:
             dofs[ik.limb_dofs_index[i]] = (lat, lon, sw, limb.flex)
             tip = ik._vadd(limb.end, limb.tip_dir, self._l3[i])
             self._points[i] = (limb.mid, limb.end, tip)
+            if i < 2:  # the wrist in the world, pelvis + R end, for _cuff_at_other_wrist
+                self._wrist_world[i] = tuple(float(pelvis[k]) + ik._vdot(row, limb.end) for k, row in enumerate(R.tolist()))
             self._lower[i] = limb.lower
             self._phi_offset[i], self._slope[i] = limb.phi_offset, limb.slope
             self._limb_ok[i] = True
@@ -934,6 +946,19 @@ class PoseStage:
         if cfg.leg_hint_other_foot and i >= 2 and _finite(other):
             return math.sqrt((other[0] - hint[0]) ** 2 + (other[1] - hint[1]) ** 2 + (other[2] - hint[2]) ** 2) < span
         return False
+
+    def _cuff_at_other_wrist(self, i: int, hint: list, R: np.ndarray, pelvis: np.ndarray) -> bool:
+        """Whether arm ``i``'s cuff ``hint`` (body frame) lies within
+        ``arm_hint_other_wrist_m`` of the other arm's wrist as last solved (world, moved
+        into this frame's body frame): the other sleeve's cuff."""
+        cfg = self.config
+        other = self._wrist_world[i ^ 1] if i < 2 else None
+        if cfg.hint_gate_m is None or cfg.arm_hint_other_wrist_m is None or other is None:
+            return False
+        rel = (other[0] - float(pelvis[0]), other[1] - float(pelvis[1]), other[2] - float(pelvis[2]))
+        o = tuple(ik._vdot(col, rel) for col in R.T.tolist())  # body frame: R^T (w - p)
+        d2 = (o[0] - hint[0]) ** 2 + (o[1] - hint[1]) ** 2 + (o[2] - hint[2]) ** 2
+        return d2 < cfg.arm_hint_other_wrist_m**2
 
     def _hinted_goal(self, i: int, blob: list | None, hint: list, lower: tuple):
         """Goal, along, across and swivel target of limb ``i`` with a hint (body frame).
