@@ -848,3 +848,25 @@ def test_calibrate_smooths_the_torso_blob_about_the_head() -> None:
     assert pelvis_error(cfg) < 0.85 * pelvis_error(dataclasses.replace(cfg, axis_smooth_frames=None))  # observed 0.74
     with pytest.raises(ValueError, match="axis_smooth_frames"):
         PoseConfig(axis_smooth_frames=-1.0)
+
+
+def test_a_wrist_cuff_at_the_other_wrist_is_dropped() -> None:
+    """arm_hint_other_wrist_m: a wrist cuff within 7 cm of the other arm's wrist as last
+    solved (clasped hands: the seen hand's region carries the other sleeve's cuff) does
+    not count; one farther away, the legs', or with the setting off, does."""
+    cfg = PoseConfig(hint_gate_m=0.04, arm_hint_other_wrist_m=0.07)
+    stage = PoseStage().open(DIMS, cfg)
+    R, pelvis = rotation_matrix(np.array([0.0, 0.0, 0.6])), np.array([0.3, -0.2, 0.95])
+    left_wrist = np.array([0.45, -0.05, 1.05])  # world, the left arm's last solve
+    stage._wrist_world = [tuple(left_wrist), None]
+
+    def body(x):  # a world point in this frame's body frame: R^T (x - p)
+        return list((np.asarray(x) - pelvis) @ R)
+
+    assert stage._cuff_at_other_wrist(1, body(left_wrist + [0.03, 0.04, 0.0]), R, pelvis)  # 5 cm
+    assert not stage._cuff_at_other_wrist(1, body(left_wrist + [0.0, -0.12, 0.0]), R, pelvis)  # 12 cm
+    assert not stage._cuff_at_other_wrist(0, body(left_wrist), R, pelvis)  # the right wrist: unknown
+    assert not stage._cuff_at_other_wrist(3, body(left_wrist), R, pelvis)  # a leg
+    off = PoseStage().open(DIMS, PoseConfig(hint_gate_m=0.04))
+    off._wrist_world = [tuple(left_wrist), None]
+    assert not off._cuff_at_other_wrist(1, body(left_wrist), R, pelvis)
