@@ -353,8 +353,8 @@ class PoseConfig:
 #: 3.91 held out (from 3.92). ``arm_hint_other_wrist_m`` 0.07 was found on a third camera
 #: layout (``bench/accuracy.py --held-out --seed 2``): in the Bandai bow the hands are clasped
 #: for 100 frames and the right hand's cuff sat on the left sleeve (the right wrist 12 cm
-#: off); over all benchmark renders a fused wrist cuff within 7 cm of the other wrist was
-#: its own wrist's (within 6 cm of it) on 3 of 160 frames. The seed-0 and seed-1 four clips
+#: off); on the benchmark renders a fused wrist cuff that close to the other wrist was
+#: nearly always the other sleeve's, not its own wrist's. The seed-0 and seed-1 four clips
 #: do not change; their held-out sets go 3.90 -> 3.90 and 4.26 -> 4.25.
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
