@@ -604,3 +604,35 @@ def test_split_merged_feet_needs_the_seen_foot_standing():
         b3 = _feet_frame(f, np.array([0.05, -0.80 - 0.05 * f, 0.12]), R0, 4, 0)
         out, flags = split.process(b3)
         assert flags == () and out is b3
+
+
+def test_wide_feet_seen_with_a_facing_60_degrees_off_do_not_flip(rig4):
+    """The standing check's clear test holds with the facing turned 30 degrees either way
+    too (flip_facing_tol_rad): feet wide apart, 40 cm fore and aft and 30 cm sideways, look
+    20 cm crossed from a facing 60 degrees off, but not from one 30 degrees off. Both paths;
+    with no tolerance they flip after flip_frames."""
+    from blobmocap.stages import _associate_kernels as ak
+
+    L, R = np.array([0.20, 0.15, 0.05]), np.array([-0.20, -0.15, 0.05])  # facing +x: left = +y
+    phi = np.radians(60.0)
+    facing = np.array([np.cos(phi), np.sin(phi), 0.0])
+
+    def flips(tol: float) -> tuple[list[int], list[int]]:
+        cfg = AssociateConfig(kernel="numpy", flip_facing_tol_rad=tol)
+        stage = Associate().open(list(rig4), config=cfg)
+        state = np.zeros(2, np.int64)
+        pts = np.array([L, R])
+        ref, fast = [], []
+        for f in range(20):
+            flags: list[str] = []
+            if stage._standing_check([L, R], facing, "feet", flags, False):
+                ref.append(f)
+            swap, flag = ak.decide(pts, 2, pts, True, facing, state, 0.35, 0.06, 0.06, 0.15, cfg.flip_lateral_m,
+                                   cfg.flip_frames, cfg.drift_lateral_m, cfg.drift_frames, np.cos(tol), np.sin(tol))
+            if flag == ak.FLAG_FLIP:
+                fast.append(f)
+        return ref, fast
+
+    assert flips(AssociateConfig().flip_facing_tol_rad) == ([], [])
+    n = AssociateConfig().flip_frames
+    assert flips(0.0) == ([n - 1], [n - 1])

@@ -368,7 +368,7 @@ def _dist_to(X, P, r):
 
 @_jit
 def decide(points, nfound, pred, feet, facing, state, track_gate, ambiguous, side_margin, grounded,
-           flip_lateral, flip_frames, drift_lateral, drift_frames):
+           flip_lateral, flip_frames, drift_lateral, drift_frames, flip_cos, flip_sin):
     """Associate._decide and _standing_check: whether points[0] must be the *right*
     one (swap the slots).
 
@@ -409,8 +409,19 @@ def decide(points, nfound, pred, feet, facing, state, track_gate, ambiguous, sid
                 top = R[2] if R[2] > L[2] else L[2]  # Python's max
                 if top > grounded:
                     return result, FLAG_NONE  # judge the sides only with both feet on the floor
-                side = (L[0] - R[0]) * l0 + (L[1] - R[1]) * l1
-                if side < -flip_lateral:
+                dx, dy = L[0] - R[0], L[1] - R[1]
+                side = dx * l0 + dy * l1
+                # a clear contradiction holds with the facing turned either way by the
+                # tolerance too (cos, sin): a facing some 60 degrees off makes wide feet
+                # look crossed
+                side_p = dx * (l0 * flip_cos - l1 * flip_sin) + dy * (l0 * flip_sin + l1 * flip_cos)
+                side_m = dx * (l0 * flip_cos + l1 * flip_sin) + dy * (l1 * flip_cos - l0 * flip_sin)
+                worst = side
+                if side_p > worst:
+                    worst = side_p
+                if side_m > worst:
+                    worst = side_m
+                if worst < -flip_lateral:
                     state[0] += 1
                 else:
                     state[0] = 0

@@ -25,7 +25,9 @@ candidates: sock regions); the labels are decided once, in 3-D:
    uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
    the first frame, is labelled again from the first facing). A standing check swaps the
    feet (both on the floor) when their labels contradict the facing clearly
-   (``flip_lateral_m``) for ``flip_frames`` frames in a row, or slightly but lastingly:
+   (``flip_lateral_m``, and still with the facing turned ``flip_facing_tol_rad`` either
+   way: on CMU 131_01 at ``--seed 2`` a facing 60° off made wide-apart feet look crossed)
+   for ``flip_frames`` frames in a row, or slightly but lastingly:
    a score counts up on every frame with the left foot ``drift_lateral_m`` on the right
    and down on every frame with it that far on the left, and swaps at ``drift_frames``.
    A narrow gait puts the feet 6 cm apart sideways: labels swapped where such feet
@@ -80,6 +82,9 @@ class AssociateConfig:
     track_gate_m: float = 0.35  # a point farther than this from a prediction is not it
     flip_frames: int = 15
     flip_lateral_m: float = 0.10  # the left foot this far on the right contradicts the facing
+    #: ... with the facing turned by this either way too (rad): a facing estimate that far
+    #: off must not make feet wide apart look crossed
+    flip_facing_tol_rad: float = 0.5236
     #: a slight contradiction that lasts: each grounded frame with the left foot this far
     #: on the right scores 1, each with it this far on the left takes 1 off (not below 0);
     #: the feet swap at drift_frames (a narrow gait's feet, under flip_lateral_m apart)
@@ -227,7 +232,7 @@ class Associate:
         self._ak.shared_pair(P, uv, n, X, 10.0, 0.08, o, d, 1, False)
         self._ak.facing_from(pts, sup, nf, n, o, cuff_d, 0.15)
         self._ak.decide(_NAN23, 1, _NAN23, True, _NAN3, np.zeros(2, dtype=np.int64), 0.35, 0.06, 0.06, 0.15, 0.1, 15,
-                        0.03, 30)
+                        0.03, 30, 1.0, 0.0)
         B = len(BLOB_INDEX)
         out_uv, out_cnt = np.full((C, B, 2), np.nan), np.zeros((C, B), np.int64)
         cuv, ccnt, count = np.full((C, 4, 2), np.nan), np.zeros((C, 4), np.int64), np.zeros((C, 1), np.int64)
@@ -379,7 +384,8 @@ class Associate:
                 pts, nf, _NAN23 if pred is None or relabel else pred[[a, b]], name == "feet", facing_now, self._disagree,
                 float(cfg.track_gate_m), float(cfg.ambiguous_m), float(cfg.side_margin_m),
                 float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), int(cfg.flip_frames),
-                float(cfg.drift_lateral_m * self.scale), int(cfg.drift_frames))
+                float(cfg.drift_lateral_m * self.scale), int(cfg.drift_frames),
+                math.cos(cfg.flip_facing_tol_rad), math.sin(cfg.flip_facing_tol_rad))
             if flag != ak.FLAG_NONE:
                 flags.append(_FLAG_NAMES[flag] + name)
             if name == "feet":
@@ -680,8 +686,16 @@ class Associate:
         # and their sideways order says little; a slight one counts when it lasts (a
         # narrow gait puts the feet only a few cm apart sideways)
         side = float((L - R) @ left)
+        # the clear test also with the facing turned by the tolerance either way (the same
+        # arithmetic as _associate_kernels.decide)
+        c, s = math.cos(self.cfg.flip_facing_tol_rad), math.sin(self.cfg.flip_facing_tol_rad)
+        l0, l1 = float(left[0]), float(left[1])
+        dx, dy = float(L[0] - R[0]), float(L[1] - R[1])
+        side_p = dx * (l0 * c - l1 * s) + dy * (l0 * s + l1 * c)
+        side_m = dx * (l0 * c + l1 * s) + dy * (l1 * c - l0 * s)
+        worst = max(side, side_p, side_m)
         before = self._disagree.copy()
-        self._disagree[0] = self._disagree[0] + 1 if side < -self.cfg.flip_lateral_m * self.scale else 0
+        self._disagree[0] = self._disagree[0] + 1 if worst < -self.cfg.flip_lateral_m * self.scale else 0
         drift = self.cfg.drift_lateral_m * self.scale
         if side < -drift:
             self._disagree[1] += 1
