@@ -32,7 +32,9 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    cuff whose distance from its blob is that much off the expected (blob distance +
    cuff offset) is dropped (flag ``hint_rejected:<limb>``): e.g. a sleeve ring that
    caught the shirt's body next to a hand held at the hip; with ``leg_hint_other_foot``
-   so is an ankle cuff nearer the other foot's blob than its own (the other leg's hem).
+   so is an ankle cuff nearer the other foot's blob than its own (the other leg's hem),
+   and with ``arm_hint_other_wrist_m`` a wrist cuff at the other arm's wrist (clasped
+   hands: the other sleeve).
    A foot seen without its cuff keeps the last cuff's foot direction for
    ``foot_hold_frames`` (flag ``foot_held:<leg>``).
 3. *Limbs*. Swivel = the :class:`~blobmocap.body.ik.SwivelModel`'s characteristic
