@@ -45,6 +45,7 @@ import math
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from blobmocap.conventions import COLOR_CLASSES, JOINTS
@@ -107,8 +108,6 @@ def image_direction(classes: np.ndarray, cls: int, cuff_uv, tip_uv, inner_px: fl
     x0, x1, y0, y1 = max(int(cu) - r, 0), min(int(cu) + r + 1, w), max(int(cv) - r, 0), min(int(cv) + r + 1, h)
     if x1 <= x0 or y1 <= y0:
         return None
-    import cv2  # noqa: PLC0415
-
     # only the class's region that reaches the cuff: not the other leg's trousers or the
     # trunk's shirt next to it (their own connected regions in the crop)
     mask = (classes[y0:y1, x0:x1] == cls).astype(np.uint8)

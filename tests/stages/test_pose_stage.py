@@ -863,10 +863,12 @@ def test_a_wrist_cuff_at_the_other_wrist_is_dropped() -> None:
     def body(x):  # a world point in this frame's body frame: R^T (x - p)
         return list((np.asarray(x) - pelvis) @ R)
 
-    assert stage._cuff_at_other_wrist(1, body(left_wrist + [0.03, 0.04, 0.0]), R, pelvis)  # 5 cm
-    assert not stage._cuff_at_other_wrist(1, body(left_wrist + [0.0, -0.12, 0.0]), R, pelvis)  # 12 cm
-    assert not stage._cuff_at_other_wrist(0, body(left_wrist), R, pelvis)  # the right wrist: unknown
-    assert not stage._cuff_at_other_wrist(3, body(left_wrist), R, pelvis)  # a leg
+    cols, p = R.T.tolist(), pelvis.tolist()  # what _solve_limbs hands it: R's columns, floats
+
+    assert stage._cuff_at_other_wrist(1, body(left_wrist + [0.03, 0.04, 0.0]), cols, p)  # 5 cm
+    assert not stage._cuff_at_other_wrist(1, body(left_wrist + [0.0, -0.12, 0.0]), cols, p)  # 12 cm
+    assert not stage._cuff_at_other_wrist(0, body(left_wrist), cols, p)  # the right wrist: unknown
+    assert not stage._cuff_at_other_wrist(3, body(left_wrist), cols, p)  # a leg
     off = PoseStage().open(DIMS, PoseConfig(hint_gate_m=0.04))
     off._wrist_world = [tuple(left_wrist), None]
-    assert not off._cuff_at_other_wrist(1, body(left_wrist), R, pelvis)
+    assert not off._cuff_at_other_wrist(1, body(left_wrist), cols, p)

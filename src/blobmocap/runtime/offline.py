@@ -17,8 +17,8 @@ the IK, with the subject's proportions measured from the whole session
 (``PoseStage.calibrate``, the shoulders' breadth from those widths), writing joints, pose,
 BVH and TRC. Between the two, frames that a side check of the association found with a
 pair's left and right swapped (``Associated.relabel``) are exchanged back, and the three
-perception files written again (``_PassOne``). The live runtime will do it in one pass (the stage estimates over its first
-frames), as ``FramePipeline.process`` does.
+perception files written again (``_PassOne``). The live runtime will do it in one pass
+(the stage estimates over its first frames), as ``FramePipeline.process`` does.
 
 Outputs (``SESSION/output/``) are written incrementally, one flushed row per frame, so a
 killed run keeps what it finished (the perception files as decided live, before any
@@ -270,13 +270,6 @@ class Perceived:
     relabel: tuple[tuple[str, int], ...] = ()
 
 
-#: Per pair: the two blob rows and the two cuff rows that a relabel exchanges.
-_RELABEL_ROWS = {
-    "hands": ((BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]), (0, 1)),
-    "feet": ((BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]), (2, 3)),
-}
-
-
 def _exchanged(a: np.ndarray, i: int, j: int) -> np.ndarray:
     """A copy of ``a`` with rows (or entries) i and j exchanged."""
     out = a.copy()
@@ -329,7 +322,9 @@ class _PassOne:
 
     def relabel(self, pair: str, first: int, stop: int) -> None:
         """Exchange ``pair``'s left and right on frames first .. stop - 1."""
-        (i, j), (ci, cj) = _RELABEL_ROWS[pair]
+        from blobmocap.stages.associate import PAIR_ROWS  # noqa: PLC0415
+
+        (i, j), (ci, cj) = PAIR_ROWS[pair]
         for f in range(max(first, 0), stop):
             b, c = self.b3[f], self.cuffs[f]
             self.b3[f] = Blobs3D(b.frame, b.t_us, _exchanged(b.xyz, i, j), _exchanged(b.views, i, j),

@@ -61,6 +61,9 @@ from blobmocap.types import Blobs2D, Blobs3D
 LH, RH, LF, RF = (BLOB_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
 #: Reach of each pair from the torso blob (m, 1.70 m subject), and (cuff index L, R).
 _PAIRS = {"hands": (LH, RH, 1.05, (0, 1)), "feet": (LF, RF, 1.25, (2, 3))}
+#: Per pair: its (left, right) blob rows and (left, right) cuff rows (what a relabel of the
+#: pair exchanges, Associated.relabel).
+PAIR_ROWS = {name: ((a, b), cuffs) for name, (a, b, _, cuffs) in _PAIRS.items()}
 #: Camera.undistort's criterion (repeated: the loop calls cv2 directly, see Associate).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 _ZERO3 = np.zeros(3)
@@ -681,16 +684,15 @@ class Associate:
         L, R = (found[1], found[0]) if swap else (found[0], found[1])
         if max(L[2], R[2]) > self.cfg.grounded_m * self.scale:
             return swap  # judge the sides only with both feet on the floor
-        left = np.cross([0.0, 0.0, 1.0], facing)
         # only a clear contradiction counts at once: in a stride the feet are fore and aft,
         # and their sideways order says little; a slight one counts when it lasts (a
-        # narrow gait puts the feet only a few cm apart sideways)
-        side = float((L - R) @ left)
-        # the clear test also with the facing turned by the tolerance either way (the same
-        # arithmetic as _associate_kernels.decide)
-        c, s = math.cos(self.cfg.flip_facing_tol_rad), math.sin(self.cfg.flip_facing_tol_rad)
-        l0, l1 = float(left[0]), float(left[1])
+        # narrow gait puts the feet only a few cm apart sideways). The clear test holds
+        # with the facing turned by the tolerance either way too. (The arithmetic of
+        # _associate_kernels.decide; the subject's left is up x facing = (-f1, f0).)
+        l0, l1 = -float(facing[1]), float(facing[0])
         dx, dy = float(L[0] - R[0]), float(L[1] - R[1])
+        side = dx * l0 + dy * l1
+        c, s = math.cos(self.cfg.flip_facing_tol_rad), math.sin(self.cfg.flip_facing_tol_rad)
         side_p = dx * (l0 * c - l1 * s) + dy * (l0 * s + l1 * c)
         side_m = dx * (l0 * c + l1 * s) + dy * (l1 * c - l0 * s)
         worst = max(side, side_p, side_m)

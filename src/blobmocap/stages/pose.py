@@ -862,6 +862,8 @@ class PoseStage:
         """Fill the 16 limb DOFs in ``dofs`` (body frame, so R and pelvis matter)."""
         cfg = self.config
         blobs = ((xyz[_LIMB_BLOBS] - pelvis) @ R).tolist()  # body frame: R^T (x - p)
+        R_rows, R_cols = R.tolist(), R.T.tolist()  # world <-> body frame in Python floats
+        p = pelvis.tolist()
         hint_rows = ((hints - pelvis) @ R).tolist() if hints is not None else [None] * 4
         previous = dofs[ik.limb_dofs_index].tolist() if self._dofs is not None else None
         for i in range(4):
@@ -869,7 +871,7 @@ class PoseStage:
             blob_ok = _finite(blob)
             hint_ok = hint is not None and _finite(hint)
             if hint_ok and blob_ok and (
-                self._cuff_off(i, blob, hint, blobs[i ^ 1]) or self._cuff_at_other_wrist(i, hint, R, pelvis)
+                self._cuff_off(i, blob, hint, blobs[i ^ 1]) or self._cuff_at_other_wrist(i, hint, R_cols, p)
             ):
                 # the blob alone serves (e.g. a sleeve ring that caught the shirt's body)
                 hint_ok = False
@@ -886,7 +888,7 @@ class PoseStage:
             held_foot = None
             if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= cfg.foot_hold_frames:
                 w = self._foot_world[i - 2]
-                held_foot = tuple(ik._vdot(col, w) for col in R.T.tolist())  # body frame: R^T w
+                held_foot = tuple(ik._vdot(col, w) for col in R_cols)  # body frame: R^T w
                 flags.append(f"foot_held:{name}")
             for _ in range(passes):
                 if hint_ok:
@@ -916,7 +918,7 @@ class PoseStage:
                 d = ik._vadd(blob, limb.end, -1.0)
                 n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
                 if n > 1e-6:
-                    self._foot_world[i - 2] = tuple(ik._vdot(row, d) / n for row in R.tolist())  # world: R d
+                    self._foot_world[i - 2] = tuple(ik._vdot(row, d) / n for row in R_rows)  # world: R d
                     self._foot_age[i - 2] = 0
             if hint_ok and not self._est_frozen and self.config.fit_reach:
                 self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
@@ -928,7 +930,7 @@ class PoseStage:
             tip = ik._vadd(limb.end, limb.tip_dir, self._l3[i])
             self._points[i] = (limb.mid, limb.end, tip)
             if i < 2:  # the wrist in the world, pelvis + R end, for _cuff_at_other_wrist
-                self._wrist_world[i] = tuple(float(pelvis[k]) + ik._vdot(row, limb.end) for k, row in enumerate(R.tolist()))
+                self._wrist_world[i] = tuple(p[k] + ik._vdot(row, limb.end) for k, row in enumerate(R_rows))
             self._lower[i] = limb.lower
             self._phi_offset[i], self._slope[i] = limb.phi_offset, limb.slope
             self._limb_ok[i] = True
@@ -954,16 +956,17 @@ class PoseStage:
             return math.sqrt((other[0] - hint[0]) ** 2 + (other[1] - hint[1]) ** 2 + (other[2] - hint[2]) ** 2) < span
         return False
 
-    def _cuff_at_other_wrist(self, i: int, hint: list, R: np.ndarray, pelvis: np.ndarray) -> bool:
+    def _cuff_at_other_wrist(self, i: int, hint: list, R_cols: list, pelvis: list) -> bool:
         """Whether arm ``i``'s cuff ``hint`` (body frame) lies within
         ``arm_hint_other_wrist_m`` of the other arm's wrist as last solved (world, moved
-        into this frame's body frame): the other sleeve's cuff."""
+        into this frame's body frame: ``R_cols`` are world_from_body's columns, ``pelvis``
+        m world): the other sleeve's cuff."""
         cfg = self.config
         other = self._wrist_world[i ^ 1] if i < 2 else None
         if cfg.hint_gate_m is None or cfg.arm_hint_other_wrist_m is None or other is None:
             return False
-        rel = (other[0] - float(pelvis[0]), other[1] - float(pelvis[1]), other[2] - float(pelvis[2]))
-        o = tuple(ik._vdot(col, rel) for col in R.T.tolist())  # body frame: R^T (w - p)
+        rel = (other[0] - pelvis[0], other[1] - pelvis[1], other[2] - pelvis[2])
+        o = tuple(ik._vdot(col, rel) for col in R_cols)  # body frame: R^T (w - p)
         d2 = (o[0] - hint[0]) ** 2 + (o[1] - hint[1]) ** 2 + (o[2] - hint[2]) ** 2
         return d2 < cfg.arm_hint_other_wrist_m**2
 
