@@ -134,6 +134,40 @@ def test_consensus_resolves_a_false_epipolar_partner(rig4, method) -> None:
     assert not stage.last_used[[LH, RH], 0].any()
 
 
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_tied_subsets_go_to_the_one_near_the_expected_position(rig4, method, kernel) -> None:
+    """Cams 1 and 3 see the left hand at a point 30 cm off (one hand before the other on
+    their lines of sight: one merged region, its centroid between the two), with more
+    pixels than cams 0 and 2 see; the pairs {0, 2} and {1, 3} each agree, the four do not.
+    Given where the hand is expected (``near``, 2 cm off the truth), the pair whose rays
+    pass nearest it wins; without (or with tie_near_m None) the larger regions do."""
+    ghost = XYZ_ASYM.copy()
+    ghost[LH] += [0.30, 0.0, 0.0]
+    counts = np.full((4, 6), 400)
+    counts[[1, 3], LH] = 900
+    views = views_of(rig4, XYZ_ASYM, counts=counts)
+    for c in (1, 3):
+        uv = views[c].uv.copy()
+        uv[LH] = rig4[c].project(ghost[LH : LH + 1])[0]
+        views[c] = replace(views[c], uv=uv)
+    near = np.full((6, 3), np.nan)
+    near[LH] = XYZ_ASYM[LH] + [0.0, 0.02, 0.0]
+    cases = {"near": (0.05, near), "no near": (0.05, None), "off": (None, near)}
+    got = {}
+    for name, (tie, where) in cases.items():
+        stage = Fuse3D().open(rig4, Fuse3DConfig(method=method, kernel=kernel, tie_near_m=tie))
+        out = stage.process(views, near=where)
+        got[name] = (out.xyz[LH], stage.last_mask[LH])
+        np.testing.assert_allclose(out.xyz[np.arange(6) != LH], XYZ_ASYM[np.arange(6) != LH], atol=1e-6)
+    np.testing.assert_allclose(got["near"][0], XYZ_ASYM[LH], atol=1e-6)
+    assert got["near"][1] == 0b0101
+    for name in ("no near", "off"):
+        np.testing.assert_allclose(got[name][0], ghost[LH], atol=1e-6)
+        assert got[name][1] == 0b1010
+    with pytest.raises(ValueError, match="near"):
+        Fuse3D().open(rig4).process(views, near=np.zeros((5, 3)))
+
+
 def test_stage_eq4_is_closest_point_on_ray_of_the_used_rays(rig4) -> None:
     """The stage's eq. 4 (from the pairwise results) equals rays.closest_point_on_ray on the
     rays it used, built independently with Camera.rays."""
@@ -312,7 +346,8 @@ def test_bad_inputs_raise(rig4) -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(method="svd"), dict(selection="best"), dict(min_views=1), dict(epipolar_m=-0.1), dict(max_reproj_px=0.0), dict(n_min=np.nan)],
+    [dict(method="svd"), dict(selection="best"), dict(min_views=1), dict(epipolar_m=-0.1), dict(max_reproj_px=0.0), dict(n_min=np.nan),
+     dict(tie_near_m=0.0)],
 )
 def test_bad_config_raises(kwargs) -> None:
     with pytest.raises(ValueError, match="Fuse3DConfig"):
@@ -400,8 +435,9 @@ def assert_same_fusion(fast, ref, a: Blobs3D, b: Blobs3D) -> None:
 @pytest.mark.parametrize(
     "cfg",
     [dict(), dict(epipolar_m=None), dict(max_speed_mps=None), dict(min_views=3), dict(n_min=100.0),
-     dict(epipolar_m=0.2, max_speed_mps=2.0), dict(method="lsq"), dict(method="lsq", epipolar_m=None)],
-    ids=["default", "no_epipolar", "no_gate", "min3", "n_min", "wide", "lsq", "lsq_no_epipolar"],
+     dict(epipolar_m=0.2, max_speed_mps=2.0), dict(method="lsq"), dict(method="lsq", epipolar_m=None),
+     dict(tie_near_m=None)],
+    ids=["default", "no_epipolar", "no_gate", "min3", "n_min", "wide", "lsq", "lsq_no_epipolar", "tie_by_R"],
 )
 def test_kernel_agrees_with_numpy(seed, cfg) -> None:
     rng = np.random.default_rng(seed)
@@ -410,10 +446,14 @@ def test_kernel_agrees_with_numpy(seed, cfg) -> None:
     ref = Fuse3D().open(rig, Fuse3DConfig(kernel="numpy", **cfg))
     assert fast._kernel is not None and ref._kernel is None
     fused = 0
+    near = None
     for views in random_frames(rng, rig, 25, int(rng.integers(1, 11))):
-        a, b = fast.process(views), ref.process(views)
+        a, b = fast.process(views, near=near), ref.process(views, near=near)
         assert_same_fusion(fast, ref, a, b)
         fused += int((b.views > 0).sum())
+        # the next frame's ties go to this frame's points, moved a little, some unknown
+        near = b.xyz + rng.normal(scale=0.05, size=b.xyz.shape)
+        near[rng.random(len(near)) < 0.3] = np.nan
     assert fused > 0 or len(rig) < cfg.get("min_views", 2)  # the frames are not all held
 
 

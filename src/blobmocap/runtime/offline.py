@@ -170,6 +170,8 @@ class FramePipeline:
         self.pose = PoseStage().open(dims, PoseConfig.for_images())
         self.prev: Blobs3D | None = None
         self.prev2: Blobs3D | None = None
+        self.prev_cuffs: Blobs3D | None = None  # the fused cuff points, as prev / prev2
+        self.prev2_cuffs: Blobs3D | None = None
         self.split_feet = SplitMergedFeet(height_m)  # the outputs: a foot lost in a merge with the other
         return self
 
@@ -179,15 +181,31 @@ class FramePipeline:
 
     def _prediction(self) -> np.ndarray | None:
         """Blobs expected this frame: last fused position + velocity (NaN where unseen)."""
-        prev, prev2 = self.prev, self.prev2
-        if prev is None:
+        return _predict(self.prev, self.prev2)
+
+    def _near(self, pred: np.ndarray | None) -> np.ndarray | None:
+        """(B + 4, 3) where the fusion's ties go (Fuse3D ``near``): the hands' and the
+        wrist cuffs' predictions, NaN for the rest.
+
+        With four cameras two disjoint pairs of views can each agree: one hand before the
+        other on the line of sight in two views makes one skin region there (and one
+        sleeve ring), whose two rays meet 30 cm off both hands. The consensus took that
+        pair on its larger regions (Bandai wave-both-hands at ``--seed 2``: the left hand
+        7 cm off on average). The hands' ties go to the pair nearer where they are
+        expected. Not the feet: at crossing steps a foot's prediction carries it into the
+        other foot's views (CMU 131_02 at ``--seed 3``, swaps 8.8 -> 20.8 % with every
+        blob's last position).
+        """
+        nb = len(BLOBS)
+        cuffs = _predict(self.prev_cuffs, self.prev2_cuffs)
+        if pred is None and cuffs is None:
             return None
-        xyz = prev.xyz.copy()
-        if prev2 is not None:
-            vel = prev.xyz - prev2.xyz
-            xyz = np.where(np.isfinite(vel) & (prev2.views[:, None] > 0), xyz + vel, xyz)
-        xyz[prev.views == 0] = np.nan
-        return xyz
+        near = np.full((nb + 4, 3), np.nan)
+        if pred is not None:
+            near[_HANDS] = pred[_HANDS]
+        if cuffs is not None:
+            near[nb : nb + 2] = cuffs[:2]  # track2d.CUFFS: left_wrist, right_wrist first
+        return near
 
     def _priors(self, pred: np.ndarray | None) -> list:
         """The predicted blobs ``pred (B, 3)`` in every view (None without a prediction):
@@ -234,10 +252,11 @@ class FramePipeline:
         nb = len(BLOBS)
         uv = np.concatenate([assoc.uv, assoc.cuffs_uv], axis=1)
         weight = np.concatenate([assoc.reliability, reliability(assoc.cuffs_count, 2)], axis=1)
-        fused = self.fuse_blobs.process_stacked(frame, t_us, uv, weight)
+        fused = self.fuse_blobs.process_stacked(frame, t_us, uv, weight, self._near(pred))
         b3 = Blobs3D(frame, t_us, fused.xyz[:nb], fused.views[:nb], fused.held[:nb])
         cuffs = Blobs3D(frame, t_us, fused.xyz[nb:], fused.views[nb:], fused.held[nb:])
         self.prev2, self.prev = self.prev, b3  # the predictions follow the fusion's own state
+        self.prev2_cuffs, self.prev_cuffs = self.prev_cuffs, cuffs
         b3, merged = merge_lost_hand(b3, self.height_m)  # the outputs: a hand held inside the other
         flags.extend(merged)
         b3, merged = self.split_feet.process(b3)
@@ -268,6 +287,23 @@ class Perceived:
     #: Associated.relabel: (pair, n) for a pair a side check swapped on this frame, whose
     #: labels were already wrong on the n frames before
     relabel: tuple[tuple[str, int], ...] = ()
+
+
+_HANDS = [BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]
+
+
+def _predict(prev: Blobs3D | None, prev2: Blobs3D | None) -> np.ndarray | None:
+    """Points expected this frame from the last two fused frames: the last position plus
+    the velocity where both were fused, the last position where only it was, NaN where it
+    was held; None before the first frame."""
+    if prev is None:
+        return None
+    xyz = prev.xyz.copy()
+    if prev2 is not None:
+        vel = prev.xyz - prev2.xyz
+        xyz = np.where(np.isfinite(vel) & (prev2.views[:, None] > 0), xyz + vel, xyz)
+    xyz[prev.views == 0] = np.nan
+    return xyz
 
 
 def _exchanged(a: np.ndarray, i: int, j: int) -> np.ndarray:

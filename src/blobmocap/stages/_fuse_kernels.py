@@ -87,11 +87,12 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
         value where the view is no candidate).
     r_bc : (B, C) float64, R of the candidate views (R > 0 and a finite centroid, §4.1 a),
         -1 for the others.
-    subset_sum : (B, S) float64, ΣR/C over each subset of >= 2 views (S of them, in the
-        order of their bitmasks), i.e. Fuse3D's ``r_bc @ _subset_mean``: computed by the
-        caller with numpy so that sums equal in exact arithmetic (tied reliabilities are
-        common: R comes from integer pixel counts) round as in the numpy path, and the
-        consensus breaks such ties the same way.
+    subset_sum : (B, S) float64 in [0, 1), what orders the consistent subsets of one size
+        (S of them, in the order of their bitmasks): Fuse3D._tie_break (ΣR/C, and the rays'
+        distance from where the caller expects the point), computed by the caller with numpy so that
+        sums equal in exact arithmetic (tied reliabilities are common: R comes from integer
+        pixel counts) round as in the numpy path, and the consensus breaks such ties the
+        same way.
     centers : (C, 3) m, camera centres; rot : (C, 3, 3) cam_from_world rotations.
     epipolar_m, use_epipolar : the epipolar distance test (off when use_epipolar is False).
     min_views : int, the least number of rays for a fused point.
@@ -196,7 +197,7 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
             if r_c[c] > r_c[best]:
                 best = c
         # The subsets of >= 2 views in bitmask order; a subset is consistent when every
-        # ordered pair of it agrees; its score is size + ΣR/C (first of equals wins).
+        # ordered pair of it agrees; its score is size + the tie-break (first of equals wins).
         pick = 0
         pick_score = -np.inf
         s = -1  # the subset's index in subset_sum

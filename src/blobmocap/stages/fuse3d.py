@@ -12,8 +12,13 @@ Our choices beyond the seed, each marked **[our choice]** where it is made:
   threshold of each other. ``"seed"`` is §4.1 (a)(b) literally. ``"fallback"``: if the most
   reliable ray has no partner but other rays agree (the most reliable view is a mislabel,
   e.g. hands swapped), the reference becomes the ray with the most partners (ties by R).
-  ``"consensus"`` (default): the largest set of views whose rays agree *pairwise* (ties by
-  the sum of R over the set); the reference is its most reliable ray.
+  ``"consensus"`` (default): the largest set of views whose rays agree *pairwise*; the
+  reference is its most reliable ray. Sets of the same size go to the larger sum of R,
+  or, for a point the caller gives a position ``near`` (the offline runner: the hands'
+  and wrist cuffs' predictions), to the one whose rays pass nearest it (``tie_near_m``). Why not R there: with 4 cameras two
+  disjoint pairs can each agree, and R favours the larger regions. One hand before the
+  other on a line of sight in two views makes one region there, larger than a hand,
+  whose two rays meet 30 cm off both (Bandai wave-both-hands at ``--seed 2``).
   When the views agree it selects what the seed selects. Why it is the default: agreement
   with one reference ray is not transitive. Two cameras at equal height see both hands in
   one epipolar plane whenever the line between the hands is parallel to their baseline
@@ -87,6 +92,10 @@ class Fuse3DConfig:
         flagged in ``Fuse3D.last_jump`` and counted, but kept. None disables it.
     selection : "consensus" (default), "fallback" or "seed": how views are selected, see the
         module docstring **[our choice]**; "seed" follows §4.1 literally.
+    tie_near_m : m or None, "consensus" only **[our choice]**: between consistent subsets of
+        the same size, for a point given a position ``near`` (``process``), the one whose
+        rays pass nearest it wins (by 1 / (1 + mean distance / tie_near_m), then by R).
+        None, or no ``near``: by R alone.
     kernel : "numba" (default): "consensus" with "eq4" or "lsq", without the pixel test,
         runs in one compiled call (stages/_fuse_kernels.py), other settings in numpy; "numpy": always
         the numpy path (the reference; the same results).
@@ -99,10 +108,11 @@ class Fuse3DConfig:
     min_views: int = 2
     max_speed_mps: float | None = 8.0
     selection: Selection = "consensus"
+    tie_near_m: float | None = 0.05
     kernel: str = "numba"
 
     def __post_init__(self) -> None:
-        for name in ("n_min", "epipolar_m", "max_reproj_px", "max_speed_mps"):
+        for name in ("n_min", "epipolar_m", "max_reproj_px", "max_speed_mps", "tie_near_m"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise ValueError(f"Fuse3DConfig.{name}: expected None or a finite number > 0, got {value!r}")
@@ -192,6 +202,7 @@ class Fuse3D:
         self._subset_npairs = pairs.sum(axis=(1, 2))
         self._subset_size = self._subsets.sum(axis=1)
         self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
+        self._subset_members_mean = self._subsets.T / self._subsets.sum(axis=1)  # (C, S): the mean over s
         self._bits = np.int64(1) << np.arange(C, dtype=np.int64)  # (C,): last_mask = Σ used * bits
         self._kernel = self._open_kernel(config)
         self._reset_state()
@@ -219,28 +230,32 @@ class Fuse3D:
         """Forget the held positions (a later ``open`` starts afresh)."""
         self._reset_state()
 
-    def process(self, blobs: Sequence[Blobs2D | None]) -> Blobs3D:
+    def process(self, blobs: Sequence[Blobs2D | None], near: np.ndarray | None = None) -> Blobs3D:
         """Fuse one frame.
 
         blobs : C entries in camera order, each the :class:`Blobs2D` of that camera for the
             same frame, or None for a view with no result (it contributes no rays, as does a
             view whose centroids are NaN or whose reliabilities are 0). At least one entry
             must be present, to give the frame number and time.
+        near : (B, 3) m or None, where each point is expected (NaN rows: not known), for
+            the consensus' ties (``tie_near_m``).
         Returns :class:`Blobs3D`: ``xyz (B, 3)`` m world, ``views (B,)`` rays used (0 =
         held), ``held (B,)`` True where no point was fused this frame and the previous
         position (NaN if never seen) is repeated, so ``held == (views == 0)``. ``frame``
         and ``t_us`` are those of the first present view.
         """
         uv, R, frame, t_us = self._gather(blobs)  # (C, B, 2) px, (C, B)
-        return self._fuse(uv, R, frame, t_us)
+        return self._fuse(uv, R, frame, t_us, self._near(near, uv.shape[1]))
 
-    def process_stacked(self, frame: int, t_us: int, uv: np.ndarray, weight: np.ndarray) -> Blobs3D:
+    def process_stacked(self, frame: int, t_us: int, uv: np.ndarray, weight: np.ndarray,
+                        near: np.ndarray | None = None) -> Blobs3D:
         """``process`` from camera-first arrays (for a caller that holds them stacked: no
         Blobs2D per view to build, the same result).
 
         uv : (C, B, 2) float64 px, the centroids of every view (NaN = not seen).
         weight : (C, B) float64, what ``process`` reads from each view's Blobs2D: the
             reliability R, or the pixel count where ``config.n_min`` is set (0 = no ray).
+        near : as in ``process``.
         """
         C = len(self._cameras)
         if C == 0:
@@ -254,12 +269,21 @@ class Fuse3D:
         if self.config.n_min is not None:
             R = reliability(R, self.config.n_min)
         self._start(B)
-        return self._fuse(uv, R, int(frame), int(t_us))
+        return self._fuse(uv, R, int(frame), int(t_us), self._near(near, B))
 
-    def _fuse(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int) -> Blobs3D:
+    def _near(self, near: np.ndarray | None, B: int) -> np.ndarray | None:
+        """``near`` checked: None, or (B, 3) float64 with at least one finite row."""
+        if near is None or self.config.tie_near_m is None:
+            return None
+        near = np.asarray(near, dtype=np.float64)
+        if near.shape != (B, 3):
+            raise ValueError(f"Fuse3D.process: near expected ({B}, 3), got {near.shape}")
+        return near if np.isfinite(near).all(axis=1).any() else None
+
+    def _fuse(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int, near: np.ndarray | None) -> Blobs3D:
         """The frame's fusion from uv (C, B, 2) px and R (C, B) (see ``process``)."""
         if self._kernel is not None:
-            return self._fuse_numba(uv, R, frame, t_us)
+            return self._fuse_numba(uv, R, frame, t_us, near)
         cfg = self.config
         # (Array methods and few temporaries throughout: on 24 rays numpy's per-call
         # overhead is the whole cost.)
@@ -283,7 +307,8 @@ class Fuse3D:
             agree &= dist <= cfg.epipolar_m
 
         best = R_bc.argmax(axis=1)  # the most reliable ray (meaningless without candidates)
-        ref, selected = self._select(agree, R_bc, best)
+        tie = self._tie_break(R_bc, xy1[..., :2], valid, near) if cfg.selection == "consensus" else None
+        ref, selected = self._select(agree, R_bc, best, tie)
         xyz = self._integrate(ref, d_world, selected, t, sin2)
         if cfg.max_reproj_px is not None:
             bad = selected & ~self._reprojects(xyz, xy1, cfg.max_reproj_px)
@@ -306,7 +331,7 @@ class Fuse3D:
         self.last_fallback = fused & (ref != best)
         return Blobs3D(frame=frame, t_us=t_us, xyz=out.copy(), views=views * fused, held=~fused)
 
-    def _fuse_numba(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int) -> Blobs3D:
+    def _fuse_numba(self, uv: np.ndarray, R: np.ndarray, frame: int, t_us: int, near: np.ndarray | None) -> Blobs3D:
         """The frame's fusion in stages/_fuse_kernels.fuse_consensus (the numpy path's
         decisions, see there); the undistortion and the subsets' summed R here, with
         OpenCV and numpy as in the numpy path. Views that are no candidate are undistorted
@@ -316,10 +341,10 @@ class Fuse3D:
         # same rounding, so that tied sums pick the same subset)
         valid = (R > 0) & np.isfinite(uv).all(axis=-1)  # (C, B)
         R_bc = np.where(valid, R, -1.0).T  # (B, C), -1 = not a candidate
-        subset_sum = R_bc @ self._subset_mean  # (B, S)
         xy = np.empty(uv.shape)
         for c, (K, dist_coeffs) in enumerate(self._intrinsics):
             xy[c] = cv2.undistortPoints(uv[c], K, dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+        subset_sum = self._tie_break(R_bc, xy, valid, near)  # (B, S)
         gate = cfg.max_speed_mps is not None
         xyz, views, held, used, ref, fallback, jump, mask = self._kernel.fuse_consensus(
             xy, R_bc, subset_sum, self._centers, self._R,
@@ -383,12 +408,38 @@ class Fuse3D:
             self._xyz = np.full((B, 3), np.nan)
             self._fix_t_us = np.zeros(B, dtype=np.int64)
 
-    def _select(self, agree: np.ndarray, R_bc: np.ndarray, best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _tie_break(self, R_bc: np.ndarray, xy: np.ndarray, valid: np.ndarray, near: np.ndarray | None) -> np.ndarray:
+        """(B, S) in [0, 1): what orders the consistent subsets of one size ("consensus").
+
+        R_bc : (B, C) R, -1 for non-candidates; xy : (C, B, 2) the undistorted centroids;
+        valid : (C, B) the candidates; near : (B, 3) or None (see ``process``). ΣR/C over
+        the subset; for a point with a finite ``near`` row, 0.5 ΣR/C + 0.5 / (1 + m /
+        tie_near_m), m the mean distance of the subset's rays from it. (Computed with numpy
+        in both paths, so that tied sums round alike.)
+        """
+        tb = R_bc @ self._subset_mean
+        if near is None:
+            return tb
+        known = np.isfinite(near).all(axis=1)
+        xy1 = np.ones(xy.shape[:2] + (3,))
+        xy1[..., :2] = xy
+        d = (xy1 @ self._R).swapaxes(0, 1)  # (B, C, 3) R^T [x, y, 1], as in _fuse
+        w = near[:, None, :] - self._centers  # (B, C, 3)
+        with np.errstate(invalid="ignore"):
+            along = (w * d).sum(axis=2) / np.sqrt((d * d).sum(axis=2))
+            off = np.sqrt(np.maximum((w * w).sum(axis=2) - along * along, 0.0))
+        off = np.where(valid.T & known[:, None], off, 0.0)  # non-members of a consistent set add 0
+        mean = off @ self._subset_members_mean  # (B, S) m
+        return np.where(known[:, None], 0.5 * tb + 0.5 / (1.0 + mean / self.config.tie_near_m), tb)
+
+    def _select(self, agree: np.ndarray, R_bc: np.ndarray, best: np.ndarray,
+                tie: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """View selection of §4.1 (b) per blob.
 
         agree : (B, C, C) bool, the pairs of candidate rays that pass the epipolar test
             (symmetric, diagonal False). R_bc : (B, C) R, -1 for non-candidates.
-        best : (B,) the most reliable candidate.
+        best : (B,) the most reliable candidate. tie : (B, S) the consensus' tie-break
+            (:meth:`_tie_break`; None: ΣR/C).
         Returns ``ref (B,)`` camera index of the reference ray and ``selected (B, C)`` bool
         (all False where nothing agrees).
         """
@@ -400,7 +451,8 @@ class Fuse3D:
             # then its summed R (size + ΣR/C orders so because ΣR/C < 1). Members of a
             # consistent subset are candidates, so their R > 0.
             ok = agree.reshape(B, C * C) @ self._subset_pairs == self._subset_npairs  # (B, S)
-            score = np.where(ok, self._subset_size + R_bc @ self._subset_mean, -1.0)
+            tie = R_bc @ self._subset_mean if tie is None else tie
+            score = np.where(ok, self._subset_size + tie, -1.0)
             pick = score.argmax(axis=1)
             selected = self._subsets[pick] & (score[rows, pick] > 0)[:, None]
             ref = np.where(selected, R_bc, -1.0).argmax(axis=1)
