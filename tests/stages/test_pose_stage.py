@@ -614,33 +614,34 @@ from blobmocap.stages.pose import fit_shoulder_breadth, shoulder_breadth_samples
 from blobmocap.stages.shoulder_slice import SLICE_BELOW_HEAD  # noqa: E402
 
 
-def stadium_slices(y_axes: np.ndarray, shw: float, cfg: PoseConfig, dims: BodyDims, z: np.ndarray,
+def ellipse_slices(y_axes: np.ndarray, shw: float, cfg: PoseConfig, dims: BodyDims, z: np.ndarray,
                    view_yaw: np.ndarray) -> np.ndarray:
-    """(F, 2, 4) slices of a "stadium" cross-section (the shoulders' outer edges less rho,
-    thickened by rho) seen by two views with perpendicular image rows at ``view_yaw``
-    (rad, per frame), the body's lateral axes ``y_axes`` (F, 3)."""
+    """(F, 2, 4) slices of an elliptic cross-section (half width the shoulders' half breadth
+    plus the silhouette's reach beyond them, half depth chest_depth / 2) seen by two views
+    with perpendicular image rows at ``view_yaw`` (rad, per frame), the body's lateral
+    axes ``y_axes`` (F, 3)."""
     from blobmocap.stages.pose import _stature
 
-    rho = 0.5 * cfg.chest_depth * _stature(dims)
-    half = shw + cfg.upper_arm_radius * _stature(dims) - rho
+    A = shw + cfg.slice_edge * _stature(dims)
+    B = 0.5 * cfg.chest_depth * _stature(dims)
     out = np.empty((len(z), 2, 4))
     for k, yaw in enumerate((view_yaw, view_yaw + math.pi / 2)):
         e = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
         cos = np.abs((e * y_axes[:, :2]).sum(-1)) / np.linalg.norm(y_axes[:, :2], axis=-1)
-        out[:, k] = np.column_stack([e, 2.0 * (half * cos + rho), z])
+        out[:, k] = np.column_stack([e, 2.0 * np.sqrt(A * A * cos * cos + B * B * (1 - cos * cos)), z])
     return out
 
 
 def test_shoulder_breadth_from_two_perpendicular_views_needs_no_heading() -> None:
     """Whatever the body's heading and the views' directions, two views with perpendicular
-    image rows give the breadth exactly (the stadium); frames whose wrists are raised,
+    image rows give the breadth exactly (the ellipse); frames whose wrists are raised,
     and views that are not perpendicular, give no sample."""
     rng = np.random.default_rng(60)
     n = 50
     psi = rng.uniform(-math.pi, math.pi, n)
     y = np.column_stack([np.cos(psi), np.sin(psi), np.zeros(n)])
     z = np.full(n, 1.3)
-    slices = stadium_slices(y, 0.11, CONFIG, DIMS, z, rng.uniform(-math.pi, math.pi, n))
+    slices = ellipse_slices(y, 0.11, CONFIG, DIMS, z, rng.uniform(-math.pi, math.pi, n))
     wrists = np.full((n, 2), 0.9)
     got = shoulder_breadth_samples(slices, wrists, DIMS, CONFIG)
     np.testing.assert_allclose(got, 0.11, atol=1e-12)
@@ -662,7 +663,7 @@ def test_calibrate_takes_the_measured_shoulder_breadth() -> None:
     prior, truth, q, J, xyz, hints, cfg = _narrow_subject()
     y = np.stack([rotation_matrix(r)[:, 1] for r in q[:, 3:6]])
     z = xyz[:, BLOB_INDEX["head"], 2] - SLICE_BELOW_HEAD * 1.70
-    slices = stadium_slices(y, 0.12, cfg, prior, z, np.full(len(q), 0.3))
+    slices = ellipse_slices(y, 0.12, cfg, prior, z, np.full(len(q), 0.3))
     reach_only = PoseStage().open(prior, cfg).calibrate(xyz, hints)
     stage = PoseStage().open(prior, cfg)
     est = stage.calibrate(xyz, hints, slices)

@@ -213,14 +213,18 @@ class PoseConfig:
         are longer by the law of cosines (0: the reach is the length).
     torso_calib_frames, torso_min_frames : ``estimate_torso_blob``'s frames (see
         :meth:`PoseStage._torso_below_neck`).
-    upper_arm_radius : the upper arm's radius over the stature (0.03: 5 cm at 1.70 m),
-        what the shoulder-level widths of :meth:`PoseStage.calibrate` ``slices`` span
-        beyond the shoulder joints on each side.
+    slice_edge : how far the shoulder-level silhouette reaches beyond each shoulder joint,
+        over the stature (0.045: 7.7 cm at 1.70 m), in :func:`shoulder_breadth_samples`.
+        The studio's subject: trunk capsules of radius 0.05 x stature round the hip-shoulder
+        lines, whose axes lie 0.3-1 cm inside the joints at the slice, 5-7 cm below them
+        (its upper arms, radius 0.03 x stature, reach less far). Real adults: the breadth
+        across the deltoids exceeds that of the shoulder joints' centres by about 11-15 cm.
     slice_hang_m : m, a frame's slices count when both wrists are at least this far
         below the slice (the arms hang; raised arms widen the slice).
     slice_min_rows : the fewest samples (pairs of views x frames) for a shoulder breadth.
     chest_depth : the shoulder-level cross-section's depth over the stature (0.135: 23 cm
-        at 1.70 m), :func:`shoulder_breadth_samples`' trunk thickness.
+        at 1.70 m), :func:`shoulder_breadth_samples`' trunk thickness (the studio's
+        subject, side on, spans 22 cm at 1.70 m).
     max_iter, tol_rad : the limb solver's secant search (rad; 1e-7 rad moves an elbow
         by < 0.1 µm).
     """
@@ -257,7 +261,7 @@ class PoseConfig:
     estimate_every: int = 15
     torso_calib_frames: int = 300
     torso_min_frames: int = 15
-    upper_arm_radius: float = 0.03
+    slice_edge: float = 0.045
     slice_hang_m: float = 0.25
     slice_min_rows: int = 20
     chest_depth: float = 0.135
@@ -302,7 +306,7 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.feet_line_soft_m: expected None or > 0 m, got {self.feet_line_soft_m!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0:
             raise ValueError(f"PoseConfig.max_iter: expected an int >= 0, got {self.max_iter!r}")
-        for name in ("upper_arm_radius", "slice_hang_m", "chest_depth", "arm_reach_flexion_rad"):
+        for name in ("slice_edge", "slice_hang_m", "chest_depth", "arm_reach_flexion_rad"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
@@ -1095,22 +1099,29 @@ def shoulder_breadth_samples(slices: np.ndarray, wrist_z: np.ndarray, prior: Bod
 
     slices : (F, V, 4) rows ``(ex, ey, width_m, z_m)`` (stages/shoulder_slice.py), NaN
         where not measured.  wrist_z : (F, 2) m, the wrists' heights (NaN = unknown).
-    The cross-section at the slice is modelled as the shoulder line thickened by the
-    trunk's half depth rho (a "stadium": the segment between the shoulders' outer edges
-    less rho, of half length L, dilated by a disc of radius rho). Seen along a direction at
-    angle θ to its lateral axis it spans 2 (L |cos θ| + rho); two views whose image rows
-    are perpendicular give (w1/2 - rho)² + (w2/2 - rho)² = L², whatever the body's heading
-    (which the IK's pass over the session need not have right: feet crossing a stride
-    turn it by tens of degrees). A sample is L + rho (the outer edge) less the upper arm's
-    radius, for each such pair of views (rows within 15 degrees of perpendicular) of each
-    frame whose two wrists hang ``config.slice_hang_m`` below the slice (raised arms widen
-    it). rho = ``config.chest_depth`` / 2 and the arm's radius ``config.upper_arm_radius``,
-    times the stature of ``prior``.
+    The cross-section at the slice is modelled as an ellipse: half width A across the body
+    (to the silhouette's outer edge), half depth B. Seen along a direction at angle θ to
+    its lateral axis it spans 2 sqrt(A² cos²θ + B² sin²θ), so two views whose image rows
+    are perpendicular give h1² + h2² = A² + B² (h the half widths), whatever the body's
+    heading (which the IK's pass over the session need not have right: feet crossing a
+    stride turn it by tens of degrees). A sample is A less the silhouette's reach beyond
+    the joint (``config.slice_edge``), for each such pair of views (rows within 15 degrees
+    of perpendicular) of each frame whose two wrists hang ``config.slice_hang_m`` below the
+    slice (raised arms widen it). B = ``config.chest_depth`` / 2 and the reach are times
+    the stature of ``prior``.
+
+    Why an ellipse: the studio's subject (the Bandai walks, all four camera layouts of
+    ``bench/accuracy.py``) spans 36 cm front on, 22 side on and 31 at 45° (median widths
+    by the angle between the image rows and the true shoulder line), as an ellipse of those
+    axes does (30.6). The "stadium" used before (the shoulder line thickened by B, spanning
+    2 (L |cos θ| + B)) predicts 32.4 at 45°, so the breadth it gave depended on where the
+    cameras stand: its half breadth was 1 cm over the truth with cameras at the room's
+    corners (``--seed 0``), 2 cm over with cameras facing the walls (``--seed 1``).
     """
     slices = np.asarray(slices, dtype=np.float64)
     stature = _stature(prior)
-    rho = 0.5 * config.chest_depth * stature
-    arm_r = config.upper_arm_radius * stature
+    depth = 0.5 * config.chest_depth * stature
+    edge = config.slice_edge * stature
     top = np.max(np.asarray(wrist_z, dtype=np.float64), axis=1)
     out = []
     n_views = slices.shape[1]
@@ -1120,9 +1131,8 @@ def shoulder_breadth_samples(slices: np.ndarray, wrist_z: np.ndarray, prior: Bod
             across = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
             ok = np.isfinite(a[:, 2]) & np.isfinite(b[:, 2]) & (across <= math.sin(math.radians(15)))
             ok &= top <= a[:, 3] - config.slice_hang_m  # NaN wrists: False
-            u = np.maximum(0.5 * a[ok, 2] - rho, 0.0)
-            v = np.maximum(0.5 * b[ok, 2] - rho, 0.0)
-            out.append(np.hypot(u, v) + rho - arm_r)
+            sum_sq = (0.5 * a[ok, 2]) ** 2 + (0.5 * b[ok, 2]) ** 2
+            out.append(np.sqrt(np.maximum(sum_sq - depth * depth, 0.0)) - edge)
     return np.concatenate(out) if out else np.empty(0)
 
 
