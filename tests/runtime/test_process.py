@@ -103,6 +103,25 @@ def test_bvh_reads_back_with_an_independent_parser(processed: Path) -> None:
     assert bvh.FrameCount == N
 
 
+def test_bvh_skeleton_reproduces_the_joints(processed: Path) -> None:
+    """bvhio's forward kinematics of motion.bvh puts the joints where joints3d.csv has
+    them: the file's offsets are the skeleton the IK fitted (the session's measured
+    shoulders and arms, not the height's prior; those put the wrists 9 cm off). File
+    axes (x, y, z) cm = 100 (x, z, -y) of the world's."""
+    bvhio = pytest.importorskip("bvhio")
+    _, j = read_csv(processed / "output" / "joints3d.csv")
+    joints = j[:, 2:].reshape(-1, len(JOINTS), 3)
+    root = bvhio.readAsHierarchy(str(processed / "output" / "motion.bvh"))
+    for frame in (0, N // 2, N - 1):
+        root.loadPose(frame)
+        for joint, _, _ in root.layout():
+            if joint.Name in JOINTS:
+                p = joint.PositionWorld
+                world = np.array([p.x, -p.z, p.y]) / 100.0
+                np.testing.assert_allclose(world, joints[frame, JOINTS.index(joint.Name)], atol=2e-4,
+                                           err_msg=f"{joint.Name} frame {frame}")
+
+
 def test_trc_and_c3d_hold_the_joints(processed: Path) -> None:
     ezc3d = pytest.importorskip("ezc3d")
     _, j = read_csv(processed / "output" / "joints3d.csv")

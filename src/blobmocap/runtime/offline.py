@@ -471,7 +471,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
-    bvh = BvhWriter(out / "motion.bvh", dims, fps)
+    bvh = None  # opened after the first pass: its offsets are the subject measured there
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
@@ -522,7 +522,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             pipe.pose.calibrate(
                 np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None, np.stack(kept_slices)
             )
-        # Pass 2: the IK on every frame, and the exports.
+        # Pass 2: the IK on every frame, and the exports. The BVH's skeleton is the one the
+        # IK fits with (the session's measured proportions, not the height's prior), so
+        # that a BVH reader puts the joints where joints3d.csv has them.
+        bvh = BvhWriter(out / "motion.bvh", pipe.pose.dims, fps)
         iters = [iter_frames(p) for p in sources] if overlays else None
         for f, b3 in enumerate(tqdm(kept_b3, desc="fit", unit="frame", disable=not cfg.progress, file=sys.stderr)):
             pose = pipe.pose.process(b3, kept_hints[f] if cfg.use_cuffs else None)
@@ -546,7 +549,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         perception.close()
         for w in (wj, wp, ws):
             w.close()
-        bvh.close()
+        if bvh is not None:
+            bvh.close()
         trc.close()
         for ow in overlays:
             ow.close()
