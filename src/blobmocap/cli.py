@@ -176,6 +176,11 @@ def _run_process(args) -> int:
     rate = summary.frames / summary.seconds if summary.seconds > 0 else float("nan")
     print(f"processed {summary.frames} frames x {len(summary.cameras)} cameras in {summary.seconds:.1f} s "
           f"({rate:.1f} frame-sets/s, decode included); wrote {Path(args.session) / 'output'}/")
+    if summary.subject:
+        d = summary.subject["dims_m"]
+        print(f"subject (the BVH's skeleton): shoulders {200 * d['shoulder_half_width']:.1f} cm apart "
+              f"(from the {summary.subject['shoulders_from']}), upper arm {100 * d['upper_arm']:.1f}, "
+              f"forearm {100 * d['forearm']:.1f}, thigh {100 * d['thigh']:.1f}, shank {100 * d['shank']:.1f} cm")
     if summary.warnings:
         print(f"{len(summary.warnings)} warning(s); see output/summary.json")
     return 0

@@ -103,6 +103,18 @@ def test_bvh_reads_back_with_an_independent_parser(processed: Path) -> None:
     assert bvh.FrameCount == N
 
 
+def test_summary_reports_the_fitted_subject(processed: Path) -> None:
+    """summary.json says which skeleton the IK fitted (the BVH's) and where its shoulders'
+    breadth came from."""
+    from blobmocap.body.model import BodyDims  # noqa: PLC0415
+
+    subject = json.loads((processed / "output" / "summary.json").read_text())["subject"]
+    assert subject["shoulders_from"] in ("slices", "reach", "prior")
+    assert subject["frames"] > 0
+    dims = BodyDims(**subject["dims_m"])  # every field, and valid
+    assert 0.05 < dims.shoulder_half_width < 0.30 and 0.2 < dims.upper_arm < 0.4
+
+
 def test_bvh_skeleton_reproduces_the_joints(processed: Path) -> None:
     """bvhio's forward kinematics of motion.bvh puts the joints where joints3d.csv has
     them: the file's offsets are the skeleton the IK fitted (the session's measured

@@ -27,6 +27,7 @@ relabel); motion.c3d and summary.json are written at the end.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -63,6 +64,9 @@ class RunSummary:
     warnings: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
+    #: the subject the IK fitted: its link lengths and offsets (m, BodyDims; the BVH's
+    #: skeleton) and where the shoulders' breadth came from ("slices", "reach" or "prior")
+    subject: dict = field(default_factory=dict)
 
     def warn(self, text: str) -> None:
         self.warnings.append(text)
@@ -519,9 +523,12 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         # The subject's proportions, measured over the whole session (METHOD.md §5.2 asks
         # for lengths from a height or from the data; offline we can use all of it).
         if kept_b3:
-            pipe.pose.calibrate(
+            est = pipe.pose.calibrate(
                 np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None, np.stack(kept_slices)
             )
+            shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
+            summary.subject = {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
+                               "shoulders_from": shoulders, "frames": est.frames}
         # Pass 2: the IK on every frame, and the exports. The BVH's skeleton is the one the
         # IK fits with (the session's measured proportions, not the height's prior), so
         # that a BVH reader puts the joints where joints3d.csv has them.
