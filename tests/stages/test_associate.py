@@ -183,8 +183,9 @@ def test_feet_sharing_regions_give_two_points(rig4, kernel):
 def test_labels_guessed_without_a_facing_are_decided_at_the_first_facing(rig4, kernel):
     """Frame 1 has no facing (no trouser-hem cuffs: the feet point nowhere), so left/right
     is a guess ("init-unsure"); frame 2 has a facing: the pairs are labelled from it even
-    though the prediction (the tracked guess) says otherwise. After that the prediction
-    rules again."""
+    though the prediction (the tracked guess) says otherwise, and the hands, whose guess
+    went wrong, are relabelled on the frame before (Associated.relabel; the feet's guess was
+    right: none). After that the prediction rules again."""
     rng = np.random.default_rng(5)
     first = make_views(rig4, rng)
     first = [Tracked2D(t.blobs, t.cuffs_uv, t.cuffs_count, t.rect, t.hands,
@@ -199,11 +200,12 @@ def test_labels_guessed_without_a_facing_are_decided_at_the_first_facing(rig4, k
     guessed[LF], guessed[RF] = POINTS[LF], POINTS[RF]
     out = stage.process(make_views(rig4, rng), TORSO, guessed)
     assert "init:hands" in out.flags
+    assert out.relabel == (("hands", 1),)
     for v, cam in enumerate(rig4):
         np.testing.assert_allclose(out.blobs[v].uv[LH], cam.project(POINTS[LH])[0], atol=1e-9)
         np.testing.assert_allclose(out.blobs[v].uv[RH], cam.project(POINTS[RH])[0], atol=1e-9)
     out = stage.process(make_views(rig4, rng), TORSO, guessed)  # decided: the prediction rules
-    assert not any(f.startswith("init") for f in out.flags)
+    assert not any(f.startswith("init") for f in out.flags) and out.relabel == ()
     np.testing.assert_allclose(out.blobs[0].uv[LH], rig4[0].project(POINTS[RH])[0], atol=1e-9)
 
 

@@ -516,7 +516,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             perception.rewrite()
             for pair, first, last in perception.relabelled:
                 summary.count(f"relabelled:{pair}", last - first + 1)
-                summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (a side check found them swapped)")
+                summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
         kept_b3 = perception.b3
         kept_hints = [pipe.hints_of(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
         kept_blobs2d = perception.blobs2d

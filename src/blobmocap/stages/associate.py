@@ -199,6 +199,7 @@ class Associate:
         # pairs whose left/right was guessed without a facing (the first frames): decided
         # again from the facing as soon as there is one
         self._unsure = {name: False for name in _PAIRS}
+        self._unsure_since = {name: 0 for name in _PAIRS}  # the frame the guess began on
         self._K = [c.K for c in self.cams]
         self._dist = [c.dist for c in self.cams]
         self._R = [c.R for c in self.cams]
@@ -312,7 +313,12 @@ class Associate:
             found = points[name]
             if len(found) == 0:
                 continue
-            swap = self._decide([X for X, _ in found], None if pred is None else pred[[a, b]], facing_now, name, flags)
+            pts = [X for X, _ in found]
+            pred_ab = None if pred is None else pred[[a, b]]
+            from_facing = self._unsure[name] and len(found) == 2 and bool(np.all(np.isfinite(facing_now)))
+            swap = self._decide(pts, pred_ab, facing_now, name, flags)
+            if from_facing:
+                self._note_guess(name, pts, pred_ab, bool(swap))
             if name == "hands" and len(found) == 2:
                 swap = self._hands_check(found[0][0], found[1][0], torso, facing_now, flags, swap)
             if swap:
@@ -397,7 +403,10 @@ class Associate:
                 self._unsure[name] = False
                 self._last_init[name] = self._frame
             elif flag == ak.FLAG_INIT_UNSURE:
+                self._note_unsure(name)
                 self._unsure[name] = True
+            if relabel:
+                self._note_guess(name, pts, None if pred is None else pred[[a, b]], bool(swap))
             if name == "hands" and nf == 2:
                 swap = self._hands_check(pts[0], pts[1], torso, facing_now, flags, bool(swap))
             ak.assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, pts, sup, nf, a, b, ca, cb,
@@ -675,8 +684,28 @@ class Associate:
             return bool((found[0] - found[1]) @ left < 0)
         if len(found) == 2:
             flags.append(f"init-unsure:{name}")
+            self._note_unsure(name)
             self._unsure[name] = True
         return False
+
+    def _note_unsure(self, name: str) -> None:
+        """A pair labelled without a facing: remember the frame the guess began on."""
+        if not self._unsure[name]:
+            self._unsure_since[name] = self._frame
+
+    def _note_guess(self, name: str, pts, pred_ab, swap: bool) -> None:
+        """The pair guessed without a facing has just been labelled from the first one
+        (``swap``, for the points ``pts`` (2, 3)). Where tracking the guess on would have
+        labelled them the other way, the guess was wrong since it began: those frames are
+        relabelled offline (Associated.relabel; the first frame of a session has no facing
+        yet, and the Bandai dataset-1 walk's, call's and bow's feet or hands came out
+        swapped on it at some camera layouts)."""
+        if pred_ab is None or not np.all(np.isfinite(pred_ab)):
+            return
+        keep = _d(pts[0], pred_ab[0]) + _d(pts[1], pred_ab[1])
+        other = _d(pts[0], pred_ab[1]) + _d(pts[1], pred_ab[0])
+        if np.isfinite(min(keep, other)) and (other < keep) != swap and self._frame > self._unsure_since[name]:
+            self._relabel.append((name, self._frame - self._unsure_since[name]))
 
     def _standing_check(self, found, facing, name, flags, swap: bool) -> bool:
         if name != "feet" or not np.all(np.isfinite(facing)):
