@@ -638,3 +638,24 @@ def test_wide_feet_seen_with_a_facing_60_degrees_off_do_not_flip(rig4):
     assert flips(AssociateConfig().flip_facing_tol_rad) == ([], [])
     n = AssociateConfig().flip_frames
     assert flips(0.0) == ([n - 1], [n - 1])
+
+
+def test_a_single_untracked_point_is_labelled_by_its_side_of_the_torso(rig4):
+    """One foot (or hand) found and no prediction near it: with a facing, the side of the
+    torso it is on labels it (flag init-side); tracked, or without a facing, the decision
+    stands."""
+    stage = Associate().open(list(rig4))
+    torso, facing = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])  # the subject's left is +y
+    right, left = np.array([0.05, -0.12, 0.05]), np.array([0.05, 0.12, 0.05])
+    flags: list[str] = []
+    assert stage._single_side(right, None, facing, torso, flags, "feet", False) is True
+    assert flags == ["init-side:feet"]
+    assert stage._single_side(left, None, facing, torso, [], "feet", True) is False
+    far = np.full((2, 3), np.nan)
+    far[0] = right + [0.0, 0.0, 0.5]  # a prediction beyond the track gate: not tracked
+    assert stage._single_side(right, far, facing, torso, [], "feet", False) is True
+    near = np.full((2, 3), np.nan)
+    near[0] = right + 0.02  # tracked: the prediction's decision stands
+    flags = []
+    assert stage._single_side(right, near, facing, torso, flags, "feet", False) is False and flags == []
+    assert stage._single_side(right, None, np.full(3, np.nan), torso, [], "feet", False) is False

@@ -319,6 +319,8 @@ class Associate:
             swap = self._decide(pts, pred_ab, facing_now, name, flags)
             if from_facing:
                 self._note_guess(name, pts, pred_ab, bool(swap))
+            if len(found) == 1:
+                swap = self._single_side(pts[0], pred_ab, facing_now, torso, flags, name, bool(swap))
             if name == "hands" and len(found) == 2:
                 swap = self._hands_check(found[0][0], found[1][0], torso, facing_now, flags, swap)
             if swap:
@@ -407,6 +409,9 @@ class Associate:
                 self._unsure[name] = True
             if relabel:
                 self._note_guess(name, pts, None if pred is None else pred[[a, b]], bool(swap))
+            if nf == 1:
+                swap = self._single_side(pts[0], None if pred is None else pred[[a, b]], facing_now, torso, flags,
+                                         name, bool(swap))
             if name == "hands" and nf == 2:
                 swap = self._hands_check(pts[0], pts[1], torso, facing_now, flags, bool(swap))
             ak.assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, pts, sup, nf, a, b, ca, cb,
@@ -687,6 +692,24 @@ class Associate:
             self._note_unsure(name)
             self._unsure[name] = True
         return False
+
+    def _single_side(self, X, pred_ab, facing, torso, flags, name: str, swap: bool) -> bool:
+        """One point of a pair that no prediction tracks: the subject's side of the torso
+        it is on, given a facing, says which it is (flag ``init-side:<pair>``); else
+        ``swap`` as decided (left). On the first frame of a session one foot can be
+        hidden behind the other in all views but one: it was labelled left whichever it
+        was (the Bandai dataset-1 call and bow at ``--seed 3``)."""
+        if pred_ab is not None:
+            finite = np.all(np.isfinite(pred_ab), axis=1)
+            if finite.any() and min(_d(X, p) for p in pred_ab[finite]) < self.cfg.track_gate_m:
+                return swap  # tracked
+        if not (np.all(np.isfinite(facing)) and np.all(np.isfinite(torso))):
+            return swap
+        lateral = float((X[0] - torso[0]) * -facing[1] + (X[1] - torso[1]) * facing[0])  # along up x facing
+        if lateral == 0.0:
+            return swap
+        flags.append(f"init-side:{name}")
+        return lateral < 0
 
     def _note_unsure(self, name: str) -> None:
         """A pair labelled without a facing: remember the frame the guess began on."""
