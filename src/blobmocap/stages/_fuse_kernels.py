@@ -80,19 +80,18 @@ def _least_squares(pick, u, centers):
 
 @_jit
 def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar, min_views, gate, reach_per_us,
-                   t_us, prev_xyz, fix_t_us, lsq):
+                   t_us, prev_xyz, fix_t_us, lsq, near, tie_scale):
     """Fuse one frame: consensus selection, eq. 4 (or the least-squares point), hold, jump gate.
 
     xy : (C, B, 2) float64, the undistorted (normalised) centroids of every view (any
         value where the view is no candidate).
     r_bc : (B, C) float64, R of the candidate views (R > 0 and a finite centroid, §4.1 a),
         -1 for the others.
-    subset_sum : (B, S) float64 in [0, 1), what orders the consistent subsets of one size
-        (S of them, in the order of their bitmasks): Fuse3D._tie_break (ΣR/C, and the rays'
-        distance from where the caller expects the point), computed by the caller with numpy so that
-        sums equal in exact arithmetic (tied reliabilities are common: R comes from integer
-        pixel counts) round as in the numpy path, and the consensus breaks such ties the
-        same way.
+    subset_sum : (B, S) float64, ΣR/C over each subset of >= 2 views (S of them, in the
+        order of their bitmasks), i.e. Fuse3D's ``r_bc @ _subset_mean``: computed by the
+        caller with numpy so that sums equal in exact arithmetic (tied reliabilities are
+        common: R comes from integer pixel counts) round as in the numpy path, and the
+        consensus breaks such ties the same way.
     centers : (C, 3) m, camera centres; rot : (C, 3, 3) cam_from_world rotations.
     epipolar_m, use_epipolar : the epipolar distance test (off when use_epipolar is False).
     min_views : int, the least number of rays for a fused point.
@@ -101,6 +100,10 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
     fix_t_us (B,) int64: the time of each blob's last fix, updated in place where fused.
     lsq : bool, integrate with rays.least_squares_point (Fuse3DConfig method "lsq")
         instead of eq. 4.
+    near : (B, 3) m, where each point is expected (NaN rows: not known), and tie_scale
+        (m, Fuse3DConfig.tie_near_m; 0: off): for a point with a finite row the
+        consistent subsets of one size are ordered by 0.5 ΣR/C + 0.5 / (1 + m /
+        tie_scale), m the mean distance of the subset's rays from it (Fuse3D._tie_break).
 
     Returns ``(xyz (B, 3), views (B,) int64, held (B,) bool, used (B, C) bool,
     reference (B,) int64 (-1 held), fallback (B,) bool, jump (B,) bool, mask (B,) int64)``,
@@ -128,6 +131,7 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
     T = np.empty((C, C))  # unit-ray parameter of a's point closest to line b
     t = np.empty((C, C))  # T in units of |d_a| (NaN for parallel pairs)
     agree_bits = np.zeros(C, np.int64)
+    off = np.zeros(C)  # each ray's distance from the point's expected position (``near``)
 
     for b in range(B):
         # -- candidates (§4.1 a) and rays (§4 "Rays") --------------------------------
@@ -197,7 +201,21 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
             if r_c[c] > r_c[best]:
                 best = c
         # The subsets of >= 2 views in bitmask order; a subset is consistent when every
-        # ordered pair of it agrees; its score is size + the tie-break (first of equals wins).
+        # ordered pair of it agrees; its score is size + ΣR/C, or with a position ``near``
+        # size + 0.5 ΣR/C + 0.5 / (1 + mean ray distance / tie_scale) (first of equals wins).
+        has_near = tie_scale > 0 and math.isfinite(near[b, 0]) and math.isfinite(near[b, 1]) \
+            and math.isfinite(near[b, 2])
+        if has_near:
+            for c in range(C):
+                if r_c[c] > 0:
+                    w0 = near[b, 0] - centers[c, 0]
+                    w1 = near[b, 1] - centers[c, 1]
+                    w2 = near[b, 2] - centers[c, 2]
+                    along = w0 * u[c, 0] + w1 * u[c, 1] + w2 * u[c, 2]
+                    off2 = w0 * w0 + w1 * w1 + w2 * w2 - along * along
+                    off[c] = math.sqrt(off2) if off2 > 0 else 0.0
+                else:
+                    off[c] = 0.0
         pick = 0
         pick_score = -np.inf
         s = -1  # the subset's index in subset_sum
@@ -212,7 +230,16 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
             if size < 2:
                 continue
             s += 1
-            score = size + subset_sum[b, s] if consistent else -1.0
+            if not consistent:
+                score = -1.0
+            elif has_near:
+                total = 0.0
+                for a in range(C):
+                    if (m >> a) & 1:
+                        total += off[a]
+                score = size + (0.5 * subset_sum[b, s] + 0.5 / (1.0 + (total / size) / tie_scale))
+            else:
+                score = size + subset_sum[b, s]
             if score > pick_score:
                 pick = m
                 pick_score = score

@@ -160,6 +160,7 @@ class Fuse3D:
         self.last_fallback = np.zeros(0, dtype=bool)
         self.last_jump = np.zeros(0, dtype=bool)
         self.jumps = 0
+        self._nan_near = np.full((0, 3), np.nan)  # the kernel's "no expected positions"
 
     # -- stage contract ---------------------------------------------------------
     def open(self, cameras: Iterable[Camera], config: Fuse3DConfig | None = None) -> "Fuse3D":
@@ -223,7 +224,7 @@ class Fuse3D:
         C = len(self._cameras)
         _fuse_kernels.fuse_consensus(np.zeros((C, 1, 2)), np.zeros((1, C)), np.zeros((1, len(self._subsets))),
                                      self._centers, self._R, 0.05, True, 2, True, 1e-6, 0, np.zeros((1, 3)),
-                                     np.zeros(1, np.int64), config.method == "lsq")
+                                     np.zeros(1, np.int64), config.method == "lsq", np.full((1, 3), np.nan), 0.0)
         return _fuse_kernels
 
     def close(self) -> None:
@@ -344,13 +345,14 @@ class Fuse3D:
         xy = np.empty(uv.shape)
         for c, (K, dist_coeffs) in enumerate(self._intrinsics):
             xy[c] = cv2.undistortPoints(uv[c], K, dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
-        subset_sum = self._tie_break(R_bc, xy, valid, near)  # (B, S)
+        subset_sum = R_bc @ self._subset_mean  # (B, S); the tie-break's distances in the kernel
         gate = cfg.max_speed_mps is not None
         xyz, views, held, used, ref, fallback, jump, mask = self._kernel.fuse_consensus(
             xy, R_bc, subset_sum, self._centers, self._R,
             0.0 if cfg.epipolar_m is None else cfg.epipolar_m, cfg.epipolar_m is not None, cfg.min_views,
             gate, cfg.max_speed_mps / US_PER_S if gate else 0.0, t_us, self._xyz, self._fix_t_us,
             cfg.method == "lsq",
+            self._no_near(uv.shape[1]) if near is None else near, 0.0 if near is None else cfg.tie_near_m,
         )  # (self._fix_t_us is updated in place where fused)
         self._xyz = xyz
         self.last_used = used
@@ -408,14 +410,20 @@ class Fuse3D:
             self._xyz = np.full((B, 3), np.nan)
             self._fix_t_us = np.zeros(B, dtype=np.int64)
 
+    def _no_near(self, B: int) -> np.ndarray:
+        """(B, 3) NaN: no point has an expected position (the kernel's argument)."""
+        if self._nan_near.shape[0] != B:
+            self._nan_near = np.full((B, 3), np.nan)
+        return self._nan_near
+
     def _tie_break(self, R_bc: np.ndarray, xy: np.ndarray, valid: np.ndarray, near: np.ndarray | None) -> np.ndarray:
         """(B, S) in [0, 1): what orders the consistent subsets of one size ("consensus").
 
         R_bc : (B, C) R, -1 for non-candidates; xy : (C, B, 2) the undistorted centroids;
         valid : (C, B) the candidates; near : (B, 3) or None (see ``process``). ΣR/C over
         the subset; for a point with a finite ``near`` row, 0.5 ΣR/C + 0.5 / (1 + m /
-        tie_near_m), m the mean distance of the subset's rays from it. (Computed with numpy
-        in both paths, so that tied sums round alike.)
+        tie_near_m), m the mean distance of the subset's rays from it. (The numpy path's;
+        the kernel computes the same per subset.)
         """
         tb = R_bc @ self._subset_mean
         if near is None:
