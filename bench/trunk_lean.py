@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from blobmocap.conventions import JOINT_INDEX, xyz_columns
+from blobmocap.errors import InputError
 from blobmocap.io.csvio import read_csv
 
 
@@ -79,7 +80,11 @@ def main(argv: list[str] | None = None) -> int:
             if not (root / name).is_file():
                 print(f"trunk_lean: {root / name}: not found (a processed synthetic session is needed)", file=sys.stderr)
                 return 2
-        fig = session_figures(root)
+        try:
+            fig = session_figures(root)
+        except (InputError, KeyError, ValueError) as exc:  # a CSV without the joints' columns
+            print(f"trunk_lean: {root}: cannot read the joints ({exc})", file=sys.stderr)
+            return 2
         out[root.name] = fig
         print(f"{root.name[:44]:44s} {fig['true_lean_deg']:6.1f} {fig['estimated_lean_deg']:6.1f} "
               f"{fig['abs_difference_deg']:6.1f} {fig['shoulders_median_cm']:12.2f}")

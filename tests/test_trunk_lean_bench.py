@@ -41,3 +41,12 @@ def test_missing_files_exit_2(tmp_path, capsys):
     assert tl.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "truth/joints3d.csv" in err and "\n" == err[-1] and err.count("\n") == 1
+
+
+def test_a_csv_without_the_joints_exits_2(tmp_path, capsys):
+    for name in ("truth", "output"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "joints3d.csv").write_text("frame,time_s\n0,0.0\n")
+    assert tl.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the joints" in err and err.count("\n") == 1

@@ -25,8 +25,8 @@ candidates: sock regions); the labels are decided once, in 3-D:
    uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
    the first frame, is labelled again from the first facing, and where that disagrees
    with tracking the guess on, the guessed frames are relabelled offline; a single point
-   that no prediction tracks is labelled by the side of the torso it is on). A standing check swaps the
-   feet (both on the floor) when their labels contradict the facing clearly
+   that no prediction tracks is labelled by the side of the torso it is on). A standing
+   check swaps the feet (both on the floor) when their labels contradict the facing clearly
    (``flip_lateral_m``, and still with the facing turned ``flip_facing_tol_rad`` either
    way: on CMU 131_01 at ``--seed 2`` a facing 60° off made wide-apart feet look crossed)
    for ``flip_frames`` frames in a row, or slightly but lastingly:

@@ -15,10 +15,11 @@ Our choices beyond the seed, each marked **[our choice]** where it is made:
   ``"consensus"`` (default): the largest set of views whose rays agree *pairwise*; the
   reference is its most reliable ray. Sets of the same size go to the larger sum of R,
   or, for a point the caller gives a position ``near`` (the offline runner: the hands'
-  and wrist cuffs' predictions), to the one whose rays pass nearest it (``tie_near_m``). Why not R there: with 4 cameras two
-  disjoint pairs can each agree, and R favours the larger regions. One hand before the
-  other on a line of sight in two views makes one region there, larger than a hand,
-  whose two rays meet 30 cm off both (Bandai wave-both-hands at ``--seed 2``).
+  and wrist cuffs' predictions), to the one whose rays pass nearest it (``tie_near_m``).
+  Why not R there: with 4 cameras two disjoint pairs can each agree, and R favours the
+  larger regions. One hand before the other on a line of sight in two views makes one
+  region there, larger than a hand, whose two rays meet 30 cm off both (Bandai
+  wave-both-hands at ``--seed 2``).
   When the views agree it selects what the seed selects. Why it is the default: agreement
   with one reference ray is not transitive. Two cameras at equal height see both hands in
   one epipolar plane whenever the line between the hands is parallel to their baseline
