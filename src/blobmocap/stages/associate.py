@@ -319,12 +319,7 @@ class Associate:
             pred_ab = None if pred is None else pred[[a, b]]
             from_facing = self._unsure[name] and len(found) == 2 and bool(np.all(np.isfinite(facing_now)))
             swap = self._decide(pts, pred_ab, facing_now, name, flags)
-            if from_facing:
-                self._note_guess(name, pts, pred_ab, bool(swap))
-            if len(found) == 1:
-                swap = self._single_side(pts[0], pred_ab, facing_now, torso, flags, name, bool(swap))
-            if name == "hands" and len(found) == 2:
-                swap = self._hands_check(found[0][0], found[1][0], torso, facing_now, flags, swap)
+            swap = self._after_decide(name, pts, len(found), pred_ab, facing_now, torso, flags, bool(swap), from_facing)
             if swap:
                 _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb)
         return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
@@ -408,14 +403,8 @@ class Associate:
                 self._last_init[name] = self._frame
             elif flag == ak.FLAG_INIT_UNSURE:
                 self._note_unsure(name)
-                self._unsure[name] = True
-            if relabel:
-                self._note_guess(name, pts, None if pred is None else pred[[a, b]], bool(swap))
-            if nf == 1:
-                swap = self._single_side(pts[0], None if pred is None else pred[[a, b]], facing_now, torso, flags,
-                                         name, bool(swap))
-            if name == "hands" and nf == 2:
-                swap = self._hands_check(pts[0], pts[1], torso, facing_now, flags, bool(swap))
+            swap = self._after_decide(name, pts, nf, None if pred is None else pred[[a, b]], facing_now, torso, flags,
+                                      bool(swap), relabel)
             ak.assign(out_uv, out_cnt, cuv, ccnt, points4, uv, count, cuff_uv, cuff_count, pts, sup, nf, a, b, ca, cb,
                       bool(swap))
         return self._result(views, present, out_uv, out_cnt, cuv, ccnt, points4, flags)
@@ -692,8 +681,21 @@ class Associate:
         if len(found) == 2:
             flags.append(f"init-unsure:{name}")
             self._note_unsure(name)
-            self._unsure[name] = True
         return False
+
+    def _after_decide(self, name, pts, n: int, pred_ab, facing, torso, flags, swap: bool, from_facing: bool) -> bool:
+        """Both paths, after the left/right decision ``swap`` for the ``n`` points ``pts``:
+        a guess labelled again from the facing (``from_facing``) is checked against tracking
+        it on (:meth:`_note_guess`), a single untracked point goes by its side
+        (:meth:`_single_side`), and the hands' side check runs (:meth:`_hands_check`).
+        Returns the final swap."""
+        if from_facing:
+            self._note_guess(name, pts, pred_ab, swap)
+        if n == 1:
+            return self._single_side(pts[0], pred_ab, facing, torso, flags, name, swap)
+        if name == "hands" and n == 2:
+            return self._hands_check(pts[0], pts[1], torso, facing, flags, swap)
+        return swap
 
     def _single_side(self, X, pred_ab, facing, torso, flags, name: str, swap: bool) -> bool:
         """One point of a pair that no prediction tracks: the subject's side of the torso
@@ -714,9 +716,10 @@ class Associate:
         return lateral < 0
 
     def _note_unsure(self, name: str) -> None:
-        """A pair labelled without a facing: remember the frame the guess began on."""
+        """A pair labelled without a facing: it is unsure, since the frame the guess began on."""
         if not self._unsure[name]:
             self._unsure_since[name] = self._frame
+        self._unsure[name] = True
 
     def _note_guess(self, name: str, pts, pred_ab, swap: bool) -> None:
         """The pair guessed without a facing has just been labelled from the first one

@@ -161,7 +161,6 @@ class Fuse3D:
         self.last_fallback = np.zeros(0, dtype=bool)
         self.last_jump = np.zeros(0, dtype=bool)
         self.jumps = 0
-        self._nan_near = np.full((0, 3), np.nan)  # the kernel's "no expected positions"
 
     # -- stage contract ---------------------------------------------------------
     def open(self, cameras: Iterable[Camera], config: Fuse3DConfig | None = None) -> "Fuse3D":
@@ -203,8 +202,8 @@ class Fuse3D:
         self._subset_pairs = pairs.reshape(len(pairs), C * C).T.astype(np.float64)
         self._subset_npairs = pairs.sum(axis=(1, 2))
         self._subset_size = self._subsets.sum(axis=1)
+        self._subset_members_mean = self._subsets.T / self._subset_size  # (C, S): off @ this = the mean over s
         self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
-        self._subset_members_mean = self._subsets.T / self._subsets.sum(axis=1)  # (C, S): the mean over s
         self._bits = np.int64(1) << np.arange(C, dtype=np.int64)  # (C,): last_mask = Σ used * bits
         self._kernel = self._open_kernel(config)
         self._reset_state()
@@ -309,7 +308,7 @@ class Fuse3D:
             agree &= dist <= cfg.epipolar_m
 
         best = R_bc.argmax(axis=1)  # the most reliable ray (meaningless without candidates)
-        tie = self._tie_break(R_bc, xy1[..., :2], valid, near) if cfg.selection == "consensus" else None
+        tie = self._tie_break(R_bc, d_world, valid, near) if cfg.selection == "consensus" else None
         ref, selected = self._select(agree, R_bc, best, tie)
         xyz = self._integrate(ref, d_world, selected, t, sin2)
         if cfg.max_reproj_px is not None:
@@ -353,7 +352,7 @@ class Fuse3D:
             0.0 if cfg.epipolar_m is None else cfg.epipolar_m, cfg.epipolar_m is not None, cfg.min_views,
             gate, cfg.max_speed_mps / US_PER_S if gate else 0.0, t_us, self._xyz, self._fix_t_us,
             cfg.method == "lsq",
-            self._no_near(uv.shape[1]) if near is None else near, 0.0 if near is None else cfg.tie_near_m,
+            np.full((uv.shape[1], 3), np.nan) if near is None else near, 0.0 if near is None else cfg.tie_near_m,
         )  # (self._fix_t_us is updated in place where fused)
         self._xyz = xyz
         self.last_used = used
@@ -411,31 +410,25 @@ class Fuse3D:
             self._xyz = np.full((B, 3), np.nan)
             self._fix_t_us = np.zeros(B, dtype=np.int64)
 
-    def _no_near(self, B: int) -> np.ndarray:
-        """(B, 3) NaN: no point has an expected position (the kernel's argument)."""
-        if self._nan_near.shape[0] != B:
-            self._nan_near = np.full((B, 3), np.nan)
-        return self._nan_near
-
-    def _tie_break(self, R_bc: np.ndarray, xy: np.ndarray, valid: np.ndarray, near: np.ndarray | None) -> np.ndarray:
+    def _tie_break(
+        self, R_bc: np.ndarray, d_world: np.ndarray, valid: np.ndarray, near: np.ndarray | None
+    ) -> np.ndarray:
         """(B, S) in [0, 1): what orders the consistent subsets of one size ("consensus").
 
-        R_bc : (B, C) R, -1 for non-candidates; xy : (C, B, 2) the undistorted centroids;
-        valid : (C, B) the candidates; near : (B, 3) or None (see ``process``). ΣR/C over
-        the subset; for a point with a finite ``near`` row, 0.5 ΣR/C + 0.5 / (1 + m /
-        tie_near_m), m the mean distance of the subset's rays from it. (The numpy path's;
-        the kernel computes the same per subset.)
+        R_bc : (B, C) R, -1 for non-candidates; d_world : (B, C, 3) the rays' directions
+        (not unit; NaN for non-candidates), as _fuse has them; valid : (C, B) the
+        candidates; near : (B, 3) or None (see ``process``). ΣR/C over the subset; for a
+        point with a finite ``near`` row, 0.5 ΣR/C + 0.5 / (1 + m / tie_near_m), m the
+        mean distance of the subset's rays from it. (The numpy path's; the kernel
+        computes the same per subset.)
         """
         tb = R_bc @ self._subset_mean
         if near is None:
             return tb
         known = np.isfinite(near).all(axis=1)
-        xy1 = np.ones(xy.shape[:2] + (3,))
-        xy1[..., :2] = xy
-        d = (xy1 @ self._R).swapaxes(0, 1)  # (B, C, 3) R^T [x, y, 1], as in _fuse
         w = near[:, None, :] - self._centers  # (B, C, 3)
         with np.errstate(invalid="ignore"):
-            along = (w * d).sum(axis=2) / np.sqrt((d * d).sum(axis=2))
+            along = (w * d_world).sum(axis=2) / np.sqrt((d_world * d_world).sum(axis=2))
             off = np.sqrt(np.maximum((w * w).sum(axis=2) - along * along, 0.0))
         off = np.where(valid.T & known[:, None], off, 0.0)  # non-members of a consistent set add 0
         mean = off @ self._subset_members_mean  # (B, S) m
