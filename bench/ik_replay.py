@@ -28,7 +28,8 @@ runner's before) or ``joints`` (``BodyDims.from_joints(truth)``, an oracle);
 ``--estimate``: ``session`` (default, ``PoseStage.calibrate`` first, the offline runner's
 two passes), ``online`` (the stage estimates over its first frames) or ``none``. With
 ``session``, the shoulder-level slices the runner wrote (``output/slices.csv``) are passed
-to ``calibrate`` as the runner passes them (``--no-slices``: not; the ``--steps`` rows
+to ``calibrate`` as the runner passes them, and so are the shirt's axes
+(``output/trunk_axis.csv``) (``--no-slices``: neither; the ``--steps`` rows
 before step 7, and the online, leave-one-out and oracle rows, go without them).
 
 ``--steps`` prints the table of what each step bought (each row adds one thing):
@@ -144,6 +145,7 @@ class Session:
     hints: np.ndarray | None  # (F, 4, 3)
     output: np.ndarray | None  # (F, J, 3) the pipeline's own joints, when there
     slices: np.ndarray | None = None  # (F, V, 4) shoulder-level slices (output/slices.csv), when there
+    trunk_axes: np.ndarray | None = None  # (F, 3) the shirt's axis (output/trunk_axis.csv), when there
 
 
 def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
@@ -162,6 +164,23 @@ def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
         i = where.get(int(r["frame"]))
         if i is not None:
             out[i, cams.index(r["camera"])] = [float(r[k]) for k in ("ex", "ey", "width_m", "z_m")]
+    return out
+
+
+def load_trunk_axes(path: Path, frames: np.ndarray) -> np.ndarray | None:
+    """(len(frames), 3) unit trunk axes of output/trunk_axis.csv, NaN where a frame has
+    none; None when the file is missing (a session processed before it)."""
+    if not path.exists():
+        return None
+    import csv  # noqa: PLC0415
+
+    out = np.full((len(frames), 3), np.nan)
+    where = {int(f): i for i, f in enumerate(frames)}
+    with path.open(newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            i = where.get(int(r["frame"]))
+            if i is not None:
+                out[i] = [float(r[k]) for k in ("ax", "ay", "az")]
     return out
 
 
@@ -201,7 +220,8 @@ def load_session(root: Path, args) -> Session:
         held = held_repeats(cuffs)
     cuffs = np.where(held[..., None], np.nan, cuffs)
     slices = load_slices(out / "slices.csv", frames)
-    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices)
+    axes = load_trunk_axes(out / "trunk_axis.csv", frames)
+    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices, axes)
 
 
 # ------------------------------------------------------------------------- running
@@ -246,7 +266,8 @@ def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, B
     cfg = dataclasses.replace(base, **cfg_kw)
     stage = PoseStage().open(prior_dims(s, args), cfg)
     if args.estimate == "session":  # the runner's optional first pass
-        stage.calibrate(s.blobs, s.hints, None if args.no_slices else s.slices)
+        stage.calibrate(s.blobs, s.hints, None if args.no_slices else s.slices,
+                        trunk_axes=None if args.no_slices else s.trunk_axes)
     joints = np.empty_like(s.truth)
     t0 = time.perf_counter()
     for f in range(len(s.blobs)):
@@ -277,8 +298,9 @@ def _header() -> str:
     return f"{'session':34s} {'frm':>5s} {'MPJPE':>6s} " + " ".join(f"{g + ' (max)':>13s}" for g, _ in GROUPS)
 
 
-#: for_images without its latest settings: before step 12, 11, 10 and 8
-_BEFORE_12 = {"axis_smooth_frames": None}
+#: for_images without its latest settings: before step 13, 12, 11, 10 and 8
+_BEFORE_13 = {"lean_window_frames": None}
+_BEFORE_12 = {**_BEFORE_13, "axis_smooth_frames": None}
 _BEFORE_11 = {**_BEFORE_12, "leg_hint_other_foot": False, "foot_hold_frames": 0}
 _BEFORE_10 = {**_BEFORE_11, "heading_smooth_frames": None}
 _BEFORE_8 = {**_BEFORE_10, "toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
@@ -304,11 +326,13 @@ STEPS: tuple[tuple[str, dict], ...] = (
      {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_11}),
     ("11 + other leg's ankle cuff dropped, hidden cuff's foot held",
      {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_12}),
-    ("12 + torso blob on the smoothed head direction (for_images)",
+    ("12 + torso blob on the smoothed head direction",
+     {"config": "images", "estimate": "session", "slices": True, "set": _BEFORE_13}),
+    ("13 + the head's lasting lean changes against the shirt's axis (for_images)",
      {"config": "images", "estimate": "session", "slices": True}),
-    ("12, online (no first pass: no slices, no smoothing)", {"config": "images", "estimate": "online"}),
-    ("12, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
-    ("oracle: 12 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
+    ("13, online (no first pass: no slices, no smoothing)", {"config": "images", "estimate": "online"}),
+    ("13, leave-one-skeleton-out ratios, no slices", {"config": "images", "estimate": "session", "loso": True}),
+    ("oracle: 13 with the true skeleton, no slices", {"config": "images", "dims": "joints", "estimate": "session",
                                           "set": {"fit_reach": False}}),
 )
 

@@ -78,6 +78,12 @@ def test_outputs_have_the_documented_columns(processed: Path) -> None:
         header = f.readline().strip().split(",")
     assert header[:2] == ["frame", "camera"] and len(header) == 2 + 4 * len(BLOBS)
     assert sum(1 for _ in open(out / "blobs2d.csv")) == 1 + 4 * N
+    # the trunk's axis from the shirt (every 3rd frame where measured): unit, upright-ish
+    cols, ax = read_csv(out / "trunk_axis.csv")
+    assert cols == ["frame", "ax", "ay", "az"] and 0 < len(ax) <= (N + 2) // 3
+    assert np.all(ax[:, 0] % 3 == 0)
+    np.testing.assert_allclose(np.linalg.norm(ax[:, 1:], axis=1), 1.0, atol=1e-5)
+    assert np.all(ax[:, 3] > 0.5)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == N
     for cam in ("cam0", "cam1", "cam2", "cam3"):

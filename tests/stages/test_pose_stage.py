@@ -23,7 +23,7 @@ from blobmocap.body import ik
 from blobmocap.body.blobs import blob_centres
 from blobmocap.body.model import BodyDims, forward_kinematics, rotation_matrix, standing_dofs
 from blobmocap.conventions import BLOB_INDEX, DOFS, JOINT_INDEX, LIMB_JOINTS
-from blobmocap.stages.pose import PoseConfig, PoseStage, solve_sequence
+from blobmocap.stages.pose import PoseConfig, PoseStage, head_lean_plan, solve_sequence
 from blobmocap.types import Blobs3D, Pose
 
 DIMS = BodyDims.from_height(1.70)
@@ -578,6 +578,74 @@ def test_neck_lean_mode_recovers_a_forward_head() -> None:
     tilted = axis.process(blobs3d(xyz[0]), hints[0])
     z = rotation_matrix(tilted.dofs[3:6])[:, 2]
     assert math.acos(min(z[2], 1.0)) == pytest.approx(beta, abs=0.02)
+
+
+def _trunk_lean_deg(joints: np.ndarray) -> float:
+    """The pelvis -> neck direction's angle from the vertical (deg)."""
+    v = joints[JOINT_INDEX["neck"]] - joints[JOINT_INDEX["pelvis"]]
+    return math.degrees(math.acos(v[2] / np.linalg.norm(v)))
+
+
+def test_a_head_thrust_midway_is_told_from_a_trunk_lean_by_the_trunk_axes() -> None:
+    """An upright trunk whose head is upright for 80 frames, then nodded 0.7 rad for 160
+    (CMU 131_02's head thrust). The session's median head lean is the nodded one, so
+    without the trunk's own axis the first 80 frames get a trunk leaning back; with the
+    trunk axes (here the true pelvis -> neck, upright throughout) the head's lean changes
+    with the frames and the trunk leans back by no more than the deadband."""
+    rng = np.random.default_rng(45)
+    q = _subject_session(rng, DIMS, n=240)
+    q[80:, DOFS.index("neck_pitch")] = 0.7
+    J = forward_kinematics(q, DIMS)
+    xyz, hints = blob_centres(J), cuff_hints(J, 0.0, 0.0)
+    axes = J[:, JOINT_INDEX["neck"]] - J[:, JOINT_INDEX["pelvis"]]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    axes[1::3] = np.nan  # measured on some frames only, as the runner does
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, hint_swivel_weight=0.0)
+    assert cfg.lean_window_frames is not None
+    leans = {}
+    for name, trunk_axes in (("without", None), ("with", axes)):
+        stage = PoseStage().open(DIMS, cfg)
+        stage.calibrate(xyz, hints, trunk_axes=trunk_axes)
+        out = []
+        for f in range(240):
+            out.append(_trunk_lean_deg(stage.process(blobs3d(xyz[f], f), hints[f]).joints))
+        leans[name] = np.array(out)
+    # the head's nod given to the trunk; with the axes all of it but the deadband (8°) goes
+    assert np.median(leans["without"][:40]) > 15.0
+    assert np.max(leans["with"][:40]) < math.degrees(cfg.lean_deadband_rad) + 1.0
+    assert np.max(leans["with"][130:]) < 4.0
+    assert np.max(leans["without"][130:]) < 4.0
+
+
+def test_head_lean_plan_keeps_only_lasting_changes() -> None:
+    """``head_lean_plan``: the head's lean against the trunk axis, a running median less
+    its session median, shrunk by the deadband. A trunk that leans with the head (a bow)
+    and noise under the deadband change nothing; a step of the head alone does."""
+    n, window, deadband = 240, 30, math.radians(8.0)
+    rng = np.random.default_rng(46)
+    headings = np.tile([1.0, 0.0, 0.0], (n, 1))
+
+    def scene(head_deg: np.ndarray, trunk_deg: np.ndarray):
+        xyz = np.zeros((n, 6, 3))
+        xyz[:, BLOB_INDEX["torso"]] = [0.0, 0.0, 1.2]
+        h = np.radians(head_deg)
+        xyz[:, BLOB_INDEX["head"]] = np.stack([0.4 * np.sin(h), 0 * h, 1.2 + 0.4 * np.cos(h)], axis=1)
+        a = np.radians(trunk_deg)
+        return xyz, np.stack([np.sin(a), 0 * a, np.cos(a)], axis=1)
+
+    step = np.where(np.arange(n) < 80, 5.0, 35.0)
+    xyz, axes = scene(step, np.zeros(n))
+    plan = head_lean_plan(xyz, headings, axes, window, deadband)
+    assert plan[: 80 - window] == pytest.approx(np.radians(-30.0) + deadband, abs=1e-9)
+    assert plan[80 + window :] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.diff(plan) >= -1e-12)  # from one to the other without overshoot
+
+    bow = 40.0 * np.clip(np.sin(np.linspace(0, np.pi, n)) * 1.5, 0, 1)
+    xyz, axes = scene(bow + 6.0, bow + rng.normal(0.0, 3.0, n))
+    assert np.all(head_lean_plan(xyz, headings, axes, window, deadband) == 0.0)
+
+    xyz, axes = scene(np.full(n, 6.0), np.full(n, np.nan))
+    assert np.all(head_lean_plan(xyz, headings, axes, window, deadband) == 0.0)  # no axes: no change
 
 
 def test_a_cuff_off_its_limb_is_rejected() -> None:

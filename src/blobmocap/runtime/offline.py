@@ -12,9 +12,11 @@ cameras gave them (``<blob>_viewmask``: bit c set for camera c of calibration.to
 
 Offline runs take two passes: perception (tracking, association, fusion) over every
 frame, writing blobs2d / blobs3d / cuffs3d, and on every ``SLICE_EVERY``-th frame the
-shirt's width at shoulder level in each view (stages/shoulder_slice.py, slices.csv); then
+shirt's width at shoulder level in each view (stages/shoulder_slice.py, slices.csv) and
+the trunk's axis from the shirt's silhouette (stages/trunk_axis.py, trunk_axis.csv); then
 the IK, with the subject's proportions measured from the whole session
-(``PoseStage.calibrate``, the shoulders' breadth from those widths), writing joints, pose,
+(``PoseStage.calibrate``, the shoulders' breadth from those widths, the head's changing
+lean against that axis), writing joints, pose,
 BVH and TRC. Between the two, frames that a side check of the association found with a
 pair's left and right swapped (``Associated.relabel``) are exchanged back, and the three
 perception files written again (``_PassOne``). The live runtime will do it in one pass
@@ -453,6 +455,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.exports import TrcWriter, write_c3d  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
+    from blobmocap.stages.trunk_axis import trunk_axis  # noqa: PLC0415
 
     t_start = time.perf_counter()
     summary = RunSummary()
@@ -475,14 +478,15 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     wj = CsvWriter(out / "joints3d.csv", ["frame", "time_s", *xyz_columns(JOINTS)])
     wp = CsvWriter(out / "pose.csv", ["frame", "time_s", *DOFS], precision=6)
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
+    wa = CsvWriter(out / "trunk_axis.csv", ["frame", "ax", "ay", "az"], precision=6)
     bvh = None  # opened after the first pass: its offsets are the subject measured there
     trc = TrcWriter(out / "motion.trc", JOINTS, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     all_joints = []
-    kept_rects, kept_slices = [], []
-    no_slice = np.full((len(rig), 4), np.nan)
+    kept_rects, kept_slices, kept_axes = [], [], []
+    no_slice, no_axis = np.full((len(rig), 4), np.nan), np.full(3, np.nan)
     cams = list(rig)
     try:
         # Pass 1: perception. Every frame's 2-D and 3-D blobs are written as they come.
@@ -509,6 +513,14 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     if np.isfinite(row[2]):
                         ws.write([f, c.name, *row])
             kept_slices.append(sl)
+            # the trunk's axis from the shirt's silhouette: tells the head's own lean
+            # from the trunk's (stages/trunk_axis.py), on the same frames
+            ax = no_axis
+            if f % SLICE_EVERY == 0:
+                ax = trunk_axis(images, cams, lut, [v.rect for v in per.views])
+                if np.all(np.isfinite(ax)):
+                    wa.write([f, *ax])
+            kept_axes.append(ax)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
@@ -524,7 +536,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         # for lengths from a height or from the data; offline we can use all of it).
         if kept_b3:
             est = pipe.pose.calibrate(
-                np.stack([b.xyz for b in kept_b3]), np.stack(kept_hints) if cfg.use_cuffs else None, np.stack(kept_slices)
+                np.stack([b.xyz for b in kept_b3]),
+                np.stack(kept_hints) if cfg.use_cuffs else None,
+                np.stack(kept_slices),
+                trunk_axes=np.stack(kept_axes),
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             summary.subject = {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
@@ -554,7 +569,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
     finally:
         perception.close()
-        for w in (wj, wp, ws):
+        for w in (wj, wp, ws, wa):
             w.close()
         if bvh is not None:
             bvh.close()

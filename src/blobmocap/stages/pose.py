@@ -5,7 +5,9 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
 1. *Root* (§5.3). Body axis ∥ head blob - torso blob, tilted back by the lean that the
    neck pitch adds (``neck="length"``: the pitch comes from the blobs' distance,
    low-passed over frames, nods taken forward; ``neck="axis"``: the seed's pitch 0;
-   ``neck="lean"``: a constant lean β0 measured over the session, below).
+   ``neck="lean"``: a lean β0 measured over the session, below; offline it can follow
+   the head's lasting changes against the trunk axis seen in the images,
+   ``lean_window_frames``).
    Heading (pan, eq. 6): a weighted mean of forward cues perpendicular to the body axis:
    the feet line's normal with the left foot on the left (``feet_line_weight``,
    down-weighted when the feet are far apart, as in a stride, where the feet line runs
@@ -164,6 +166,15 @@ class PoseConfig:
         torso blob put back on it at its own distance from the head: the shirt's centroid
         jitters from frame to frame as sleeves and arms move, the head blob far less, and
         the pelvis hangs from the torso blob along that direction.
+    lean_window_frames : frames or None. Offline, given the trunk's axes seen in the
+        images (``calibrate(..., trunk_axes)``, :mod:`blobmocap.stages.trunk_axis`), the
+        head's lean β0 (``neck="lean"``) may change during the session: by the lasting
+        change of the head's lean against the trunk axis, a running median over this
+        many frames each side (:func:`head_lean_plan`). A head thrust forward midway (the
+        head moves, the shirt does not) is then not read as the trunk leaning back before
+        it. None: β0 is constant.
+    lean_deadband_rad : rad, changes under this are taken as the axis's noise and the
+        rest shrunk by it (the shirt's axis moves with the arms).
 
     The heading and neck defaults were chosen on the held-out real clips of
     ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
@@ -241,6 +252,8 @@ class PoseConfig:
     toe_lift_m: float | None = None
     heading_smooth_frames: float | None = None
     axis_smooth_frames: float | None = None
+    lean_window_frames: int | None = None
+    lean_deadband_rad: float = 0.14
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
     leg_hint_swivel_weight: float | None = None
@@ -296,6 +309,11 @@ class PoseConfig:
                 continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
+        w = self.lean_window_frames
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise ValueError(f"PoseConfig.lean_window_frames: expected None or an int >= 1, got {w!r}")
+        if not (math.isfinite(self.lean_deadband_rad) and self.lean_deadband_rad >= 0):
+            raise ValueError(f"PoseConfig.lean_deadband_rad: expected a finite number >= 0, got {self.lean_deadband_rad!r}")
         for name in ("heading_smooth_frames", "axis_smooth_frames"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -362,6 +380,10 @@ class PoseConfig:
 #: off); on the benchmark renders a fused wrist cuff that close to the other wrist was
 #: nearly always the other sleeve's, not its own wrist's. The seed-0 and seed-1 four clips
 #: do not change; their held-out sets go 3.90 -> 3.90 and 4.26 -> 4.25.
+#: ``lean_window_frames`` 30 (1 s each side) with ``lean_deadband_rad`` 0.14 (8 degrees),
+#: the values set before measuring: CMU 131_02's head thrust (the four clips 4.26 -> 3.98
+#: cm at seed 0); deadbands of 0.2 and 0.25 give 4.01 and 4.05 there, the held-out sets
+#: within 0.03 cm either way (README, "The head's lean changing during a session").
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -376,6 +398,7 @@ IMAGE_SETTINGS: dict = {
     "arm_reach_flexion_rad": 0.4,
     "heading_smooth_frames": 8.0,
     "axis_smooth_frames": 2.0,
+    "lean_window_frames": 30,
 }
 
 
@@ -500,6 +523,7 @@ class PoseStage:
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
         self.config, self.prior_dims = config, dims
         self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
+        self._lean_plan: np.ndarray | None = None  # (F,) rad, calibrate's head-lean changes
         self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
@@ -553,7 +577,11 @@ class PoseStage:
         return self._estimate
 
     def calibrate(
-        self, xyz: np.ndarray, hints: np.ndarray | None = None, slices: np.ndarray | None = None
+        self,
+        xyz: np.ndarray,
+        hints: np.ndarray | None = None,
+        slices: np.ndarray | None = None,
+        trunk_axes: np.ndarray | None = None,
     ) -> SubjectEstimate:
         """A first pass over a whole session: estimate the subject from all its frames.
 
@@ -564,6 +592,10 @@ class PoseStage:
             (:func:`shoulder_breadth_samples`, on the frames whose arms hang in pass 1)
             instead of fitted from the wrists' reach, which then fits the shoulders' height
             and the arm's length only.
+        trunk_axes : (F, 3) or None, per frame the trunk's axis from the shirt's silhouette
+            (:func:`blobmocap.stages.trunk_axis.trunk_axis`, NaN rows where not measured):
+            with ``lean_window_frames`` and the smoothed headings, the head's lean β0 then
+            follows its lasting changes against the trunk (:func:`head_lean_plan`).
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
         stage estimates over its first ``estimate_frames`` frames instead). With
@@ -615,6 +647,14 @@ class PoseStage:
             self._headings = []
             self._run(xyz, hints)
             self._heading_plan = smooth_directions(np.array(self._headings), self.config.heading_smooth_frames)
+        self._lean_plan = None
+        if trunk_axes is not None and self.config.lean_window_frames is not None and self._heading_plan is not None:
+            if np.shape(trunk_axes) != (xyz.shape[0], 3):
+                raise ValueError(f"trunk_axes: expected ({xyz.shape[0]}, 3), got {np.shape(trunk_axes)}")
+            self._lean_plan = head_lean_plan(
+                xyz, self._heading_plan, np.asarray(trunk_axes, dtype=np.float64),
+                self.config.lean_window_frames, self.config.lean_deadband_rad,
+            )
         # (the passes above solve the rows with the smoothed torso, given no frame index)
         self._reset_state()
         return self._estimate
@@ -755,6 +795,8 @@ class PoseStage:
             pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch, below)
         elif cfg.neck == "lean":
             beta = self._estimate.head_lean_rad or 0.0
+            if self._lean_plan is not None and frame is not None and 0 <= frame < len(self._lean_plan):
+                beta += float(self._lean_plan[frame])
             # The head's offset (hc sin p, b + hc cos p) from the torso blob at the angle beta
             # from the body axis: hc sin(p - beta) = b sin(beta).
             hc = dims.head_center
@@ -1255,6 +1297,48 @@ def smooth_directions(directions: np.ndarray, sigma_frames: float, min_support: 
     good = (support >= min_support) & (norm > 1e-9 * np.maximum(support, 1e-300))
     out = np.full_like(x, np.nan)
     out[good] = total[good] / norm[good, None]
+    return out
+
+
+def head_lean_plan(
+    xyz: np.ndarray, headings: np.ndarray, axes: np.ndarray, window: int, deadband_rad: float
+) -> np.ndarray:
+    """Per-frame changes (F,) rad of the head's forward lean from the trunk
+    (``lean_window_frames``): what :meth:`PoseStage.calibrate` adds to β0 on each frame.
+
+    xyz : (F, 6, 3) m world blobs (the torso blob as calibrate smoothed it).
+    headings : (F, 3) each frame's forward direction (calibrate's smoothed headings).
+    axes : (F, 3) unit trunk axes from the shirt's silhouette
+        (:func:`blobmocap.stages.trunk_axis.trunk_axis`), NaN rows where not measured.
+    The head's lean against the trunk is the forward lean of head - torso blob less that
+    of the trunk axis. Its running median over ``window`` frames each side (at least 5
+    measured), less its median over the session, is how far the head leans more or less
+    than on average; that change, shrunk towards 0 by ``deadband_rad`` (the silhouette's
+    axis moves several degrees with the arms), is the result. The session's average
+    stays the β0 that assumes the trunk upright on average: the axis's absolute value,
+    biased by the arms, is never used. All zeros with fewer than 10 measured frames.
+    """
+    F = xyz.shape[0]
+    out = np.zeros(F)
+    v = xyz[:, _HEAD] - xyz[:, _TORSO]
+    h = np.array(headings, dtype=np.float64)
+    h[:, 2] = 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+    head = np.arctan2((v * h).sum(axis=1), v[:, 2])
+    trunk = np.arctan2((axes * h).sum(axis=1), axes[:, 2])
+    offset = head - trunk
+    ok = np.isfinite(offset)
+    if ok.sum() < 10:
+        return out
+    base = float(np.median(offset[ok]))
+    for f in range(F):
+        near = offset[max(0, f - window) : f + window + 1]
+        near = near[np.isfinite(near)]
+        if near.size < 5:
+            continue
+        change = float(np.median(near)) - base
+        out[f] = math.copysign(max(abs(change) - deadband_rad, 0.0), change)
     return out
 
 
