@@ -109,6 +109,7 @@ __all__ = [
     "estimate_subject",
     "fit_reach_sphere",
     "fit_shoulder_breadth",
+    "head_lean_plan",
     "shoulder_breadth_samples",
     "smooth_directions",
     "smooth_torso_direction",
