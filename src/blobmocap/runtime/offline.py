@@ -504,22 +504,20 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             for pair, n in per.relabel:
                 # offline, the frames a side check found wrong are corrected too
                 perception.relabel(pair, f - n, f)
-            # the shirt's width at shoulder level, for the shoulders' breadth (every
-            # SLICE_EVERY-th frame is plenty for a statistic over the session)
-            sl = no_slice
+            # the shirt's width at shoulder level, for the shoulders' breadth, and the
+            # trunk's axis from the shirt's silhouette, which tells the head's own lean
+            # from the trunk's (every SLICE_EVERY-th frame is plenty for statistics over
+            # the session)
+            sl, ax = no_slice, no_axis
             if f % SLICE_EVERY == 0:
                 sl = shoulder_slice(images, cams, lut, b3.xyz[BLOB_INDEX["head"]], b3.xyz[BLOB_INDEX["torso"]], height)
                 for c, row in zip(cams, sl):
                     if np.isfinite(row[2]):
                         ws.write([f, c.name, *row])
-            kept_slices.append(sl)
-            # the trunk's axis from the shirt's silhouette: tells the head's own lean
-            # from the trunk's (stages/trunk_axis.py), on the same frames
-            ax = no_axis
-            if f % SLICE_EVERY == 0:
                 ax = trunk_axis(images, cams, lut, [v.rect for v in per.views])
                 if np.all(np.isfinite(ax)):
                     wa.write([f, *ax])
+            kept_slices.append(sl)
             kept_axes.append(ax)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])

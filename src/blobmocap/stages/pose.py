@@ -524,7 +524,7 @@ class PoseStage:
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
         self.config, self.prior_dims = config, dims
         self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
-        self._lean_plan: np.ndarray | None = None  # (F,) rad, calibrate's head-lean changes
+        self._lean_plan: np.ndarray | None = None  # (F, 1) rad, calibrate's head-lean changes
         self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
@@ -612,6 +612,10 @@ class PoseStage:
             slices = np.asarray(slices, dtype=np.float64)
             if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
                 raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
+        if trunk_axes is not None:
+            trunk_axes = np.asarray(trunk_axes, dtype=np.float64)
+            if trunk_axes.shape != (xyz.shape[0], 3):
+                raise ValueError(f"trunk_axes: expected ({xyz.shape[0]}, 3), got {trunk_axes.shape}")
         self._torso_plan = None
         if self.config.axis_smooth_frames is not None:
             self._torso_plan = smooth_torso_direction(xyz, self.config.axis_smooth_frames)
@@ -650,12 +654,10 @@ class PoseStage:
             self._heading_plan = smooth_directions(np.array(self._headings), self.config.heading_smooth_frames)
         self._lean_plan = None
         if trunk_axes is not None and self.config.lean_window_frames is not None and self._heading_plan is not None:
-            if np.shape(trunk_axes) != (xyz.shape[0], 3):
-                raise ValueError(f"trunk_axes: expected ({xyz.shape[0]}, 3), got {np.shape(trunk_axes)}")
-            self._lean_plan = head_lean_plan(
-                xyz, self._heading_plan, np.asarray(trunk_axes, dtype=np.float64),
-                self.config.lean_window_frames, self.config.lean_deadband_rad,
+            plan = head_lean_plan(
+                xyz, self._heading_plan, trunk_axes, self.config.lean_window_frames, self.config.lean_deadband_rad
             )
+            self._lean_plan = plan[:, None]  # one column, read per frame like the other plans
         # (the passes above solve the rows with the smoothed torso, given no frame index)
         self._reset_state()
         return self._estimate
@@ -796,8 +798,9 @@ class PoseStage:
             pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch, below)
         elif cfg.neck == "lean":
             beta = self._estimate.head_lean_rad or 0.0
-            if self._lean_plan is not None and frame is not None and 0 <= frame < len(self._lean_plan):
-                beta += float(self._lean_plan[frame])
+            change = _plan_row(self._lean_plan, frame)
+            if change is not None:
+                beta += float(change[0])
             # The head's offset (hc sin p, b + hc cos p) from the torso blob at the angle beta
             # from the body axis: hc sin(p - beta) = b sin(beta).
             hc = dims.head_center
@@ -1272,7 +1275,7 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
 
 def _plan_row(plan: np.ndarray | None, frame: int | None) -> np.ndarray | None:
     """Row ``frame`` of one of :meth:`PoseStage.calibrate`'s per-frame plans (smoothed
-    headings, torso blobs), or None: no plan, no frame index, outside it, or NaN there."""
+    headings, torso blobs, head-lean changes), or None: no plan, no frame index, outside it, or NaN there."""
     if plan is None or frame is None or not 0 <= frame < len(plan):
         return None
     row = plan[frame]

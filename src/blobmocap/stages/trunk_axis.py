@@ -77,18 +77,13 @@ def view_axis(
     best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     if stats[best, cv2.CC_STAT_AREA] < MIN_PIXELS:
         return None
-    ys, xs = np.nonzero(labels == best)
-    xs, ys = 2.0 * xs, 2.0 * ys
-    mx, my = float(xs.mean()), float(ys.mean())
-    dx, dy = xs - mx, ys - my
-    a, b, c = float(np.mean(dx * dx)), float(np.mean(dx * dy)), float(np.mean(dy * dy))
-    half, q = 0.5 * (a + c), math.sqrt(0.25 * (a - c) ** 2 + b * b)
-    l1, l2 = half + q, max(half - q, 1e-9)
-    du, dv = (l1 - c, b) if a >= c else (b, l1 - a)
-    norm = math.hypot(du, dv)
-    if not norm > 0:
-        return None
-    return mx + x0, my + y0, du / norm, dv / norm, math.sqrt(l1 / l2)
+    m = cv2.moments((labels == best).astype(np.uint8), binaryImage=True)
+    cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    eigenvalues, vectors = np.linalg.eigh(cov)  # ascending: the long axis is the last
+    du, dv = float(vectors[0, 1]), float(vectors[1, 1])
+    elongation = math.sqrt(eigenvalues[1] / max(eigenvalues[0], 1e-9))
+    # (the subsampled grid's px back to full-image px: x = x0 + 2 i)
+    return x0 + 2.0 * m["m10"] / m["m00"], y0 + 2.0 * m["m01"] / m["m00"], du, dv, elongation
 
 
 def trunk_axis(
