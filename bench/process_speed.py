@@ -1,6 +1,6 @@
 """Benchmark: throughput of ``process`` on a 4-camera 640x480 session (issue 3 item 9).
 
-Target: >= 250 frame-sets/s through the stages (FramePipeline.process: Track2D x C,
+Target: >= 250 frame-sets/s through the stages (StageGraph.process: Track2D x C,
 Fuse3D, Associate, PoseStage), video decode EXCLUDED, on one core. The decode and the
 whole ``process_session`` (decode, stages and writing the outputs) are timed too.
 
@@ -11,7 +11,7 @@ What it does:
    DIR has no calibration.toml yet);
 2. decodes every frame of every camera into memory (PyAV, ``io.video.iter_frames``),
    timed on its own;
-3. times ``FramePipeline.process`` over all frame-sets from memory (a fresh pipeline per
+3. times ``StageGraph.process`` over all frame-sets from memory (a fresh pipeline per
    repeat; the median of ``--repeats``), then once more with every stage's ``process``
    wrapped in a timer for the per-stage split (Track2D per camera summed, the three
    Fuse3D, Associate, PoseStage; "other" is the wiring between them);
@@ -84,10 +84,10 @@ def _decode_all(sources, n_frames: int) -> list[list[np.ndarray]]:
 
 def _open_pipeline(inputs, height_m: float, kernel: str):
     from blobmocap.body.model import BodyDims  # noqa: PLC0415
-    from blobmocap.runtime.offline import FramePipeline  # noqa: PLC0415
+    from blobmocap.runtime.graph import GraphSettings, StageGraph  # noqa: PLC0415
 
     _, rig, _, _, _, lut, backgrounds = inputs
-    return FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(height_m), height_m, kernel=kernel)
+    return StageGraph().open(rig, lut, backgrounds, BodyDims.from_height(height_m), height_m, GraphSettings(kernel=kernel))
 
 
 def _run(pipe, frames, fps: float) -> float:
@@ -183,7 +183,8 @@ def main() -> int:
         for _ in range(args.repeats):
             pipe = _open_pipeline(inputs, height, args.kernel)
             stage_s.append(_run(pipe, frames, fps))
-            windowed = sum(getattr(t, "windowed", 0) for t in pipe.trackers) / (n * len(pipe.trackers))
+            trackers = [node.tracker for node in pipe.cameras]
+            windowed = sum(getattr(t, "windowed", 0) for t in trackers) / (n * len(trackers))
             pipe.close()
 
         # -- per stage (instrumented runs) ---------------------------------------------
@@ -191,11 +192,11 @@ def main() -> int:
         for _ in range(args.repeats):
             pipe = _open_pipeline(inputs, height, args.kernel)
             timers = {
-                "track2d": [_Timer(t) for t in pipe.trackers],
-                "fuse3d_labels": [_Timer(pipe.fuse_labels)],
-                "associate": [_Timer(pipe.associate)],
-                "fuse3d_blobs_and_cuffs": [_Timer(pipe.fuse_blobs)],
-                "pose": [_Timer(pipe.pose)],
+                "track2d": [_Timer(node.tracker) for node in pipe.cameras],
+                "fuse3d_labels": [_Timer(pipe.head.associate.fuse_labels)],
+                "associate": [_Timer(pipe.head.associate.associate)],
+                "fuse3d_blobs_and_cuffs": [_Timer(pipe.head.fuse.fuse)],
+                "pose": [_Timer(pipe.head.pose.stage)],
             }
             total = _run(pipe, frames, fps)
             pipe.close()

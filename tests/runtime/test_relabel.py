@@ -1,4 +1,4 @@
-"""The offline perception pass's relabel (runtime/offline.py ``_PassOne``): a side check
+"""The offline perception pass's relabel (io/outputs.py ``PerceptionWriter``): a side check
 of the association finds, frames later, that a pair's labels were swapped for a while;
 offline those frames are exchanged too, and the three perception files written again."""
 
@@ -8,8 +8,8 @@ import numpy as np
 
 from blobmocap.conventions import BLOB_INDEX, BLOBS
 from blobmocap.io.csvio import read_csv
-from blobmocap.runtime.offline import Perceived, _PassOne
-from blobmocap.types import Blobs2D, Blobs3D
+from blobmocap.io.outputs import PerceptionWriter
+from blobmocap.types import Blobs2D, Blobs3D, Perceived
 
 LF, RF = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 
@@ -23,11 +23,11 @@ def _frame(f: int) -> Perceived:
                     np.arange(4, dtype=np.int64), np.zeros(4, bool))
     uv = np.array([[100 + b, f] for b in range(B)], dtype=float)
     view = Blobs2D(f, f * 1000, "cam0", uv, np.arange(B, dtype=np.int64) * 10, np.full(B, 0.5), ())
-    return Perceived([], [view], b3, cuffs, (), 1 << np.arange(B, dtype=np.int64))
+    return Perceived(f, f * 1000, (), (view,), b3, cuffs, (), 1 << np.arange(B, dtype=np.int64))
 
 
 def test_relabel_exchanges_the_pair_on_those_frames_and_rewrites_the_files(tmp_path) -> None:
-    rec = _PassOne(tmp_path, fps=30.0)
+    rec = PerceptionWriter(tmp_path, fps=30.0)
     for f in range(6):
         rec.add(_frame(f))
     rec.relabel("feet", 2, 5)  # frames 2, 3, 4
@@ -56,7 +56,7 @@ def test_relabel_exchanges_the_pair_on_those_frames_and_rewrites_the_files(tmp_p
 
 
 def test_relabel_before_the_first_frame_starts_at_frame_0(tmp_path) -> None:
-    rec = _PassOne(tmp_path, fps=30.0)
+    rec = PerceptionWriter(tmp_path, fps=30.0)
     for f in range(3):
         rec.add(_frame(f))
     rec.relabel("hands", -4, 2)

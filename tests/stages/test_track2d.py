@@ -299,7 +299,7 @@ def test_hand_merging_with_the_head_keeps_the_head(lut, background):
 def test_window_gives_the_whole_frame_result(lut, background):
     """The search window is a speed-up only: a moving subject gives the same blobs with
     and without it."""
-    fast, full = tracker(lut, background), tracker(lut, background, window_px=None)
+    fast, full = tracker(lut, background), tracker(lut, background, window_wps=None)
     for f in range(8):
         body = default_body(dx=int(20 * np.sin(f / 2)))
         img, _ = render(body, seed=51 + f)
@@ -404,7 +404,7 @@ def test_kernels_agree_on_rendered_frames(rendered):
             p[1:] = (200.0, 150.0) + rng.normal(0, 60, (len(BLOBS) - 1, 2))
             p[rng.random(len(BLOBS)) < 0.3] = np.nan
             priors.append(p)
-        run_both(lut, backgrounds[cam.name], imgs, size=cam.size, window_px=None)
+        run_both(lut, backgrounds[cam.name], imgs, size=cam.size, window_wps=None)
         run_both(lut, backgrounds[cam.name], imgs, size=cam.size, priors=priors)
 
 
@@ -565,14 +565,15 @@ def test_associate_kernels_agree_with_numpy(rendered):
     frame by frame through the offline pipeline: the same decisions, the 3-D points and
     the facing within 1e-9 (the last bits of the geometry may differ)."""
     from blobmocap.body.model import BodyDims
-    from blobmocap.runtime.offline import FramePipeline
+    from blobmocap.runtime.graph import StageGraph
     from blobmocap.stages.associate import Associate, AssociateConfig
 
     rig, lut, backgrounds, frames = rendered
-    pipe = FramePipeline().open(rig, lut, backgrounds, BodyDims.from_height(1.70), 1.70)
-    assert pipe.associate._ak is not None  # the numba path
+    pipe = StageGraph().open(rig, lut, backgrounds, BodyDims.from_height(1.70), 1.70)
+    stage = pipe.head.associate.associate
+    assert stage._ak is not None  # the numba path
     ref = Associate().open(list(rig), 1.70, AssociateConfig(kernel="numpy"))
-    fast = pipe.associate.process
+    fast = stage.process
     seen = []
 
     def both(views, torso, pred):
@@ -589,7 +590,7 @@ def test_associate_kernels_agree_with_numpy(rendered):
         seen.append(int(np.isfinite(a.blobs[0].uv).all(axis=1).sum()) if a.blobs[0] is not None else 0)
         return a
 
-    pipe.associate.process = both
+    stage.process = both
     for f, imgs in enumerate(zip(*frames)):
         pipe.process(f, f * 33_333, list(imgs))
     assert len(seen) == len(frames[0]) and max(seen) >= 4  # hands and feet were associated

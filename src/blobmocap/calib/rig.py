@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final, Literal
 
+import cv2
 import numpy as np
 import tomli_w
 from scipy.spatial.transform import Rotation
@@ -56,7 +57,7 @@ from blobmocap.errors import InputError
 from blobmocap.geometry.camera import Camera
 from blobmocap.types import ImageSize
 
-__all__ = ["MM_HEURISTIC_NORM", "Rig", "Units", "load_rig", "save_rig"]
+__all__ = ["MM_HEURISTIC_NORM", "Rig", "RigArrays", "Units", "load_rig", "save_rig"]
 
 log = logging.getLogger(__name__)
 
@@ -124,14 +125,65 @@ class Rig:
         except ValueError:
             raise KeyError(f"rig: no camera named {name!r}; cameras are {list(self.names)}") from None
 
+    def arrays(self) -> "RigArrays":
+        """The camera-first arrays of the rig (computed once, then cached)."""
+        cached = self.__dict__.get("_arrays")
+        if cached is None:
+            cams = self.cameras
+            cached = RigArrays(
+                K=np.stack([c.K for c in cams]),
+                dist=np.stack([c.dist for c in cams]),
+                R=np.stack([c.R for c in cams]),
+                t=np.stack([c.t for c in cams]),
+                centres=np.stack([c.center for c in cams]),
+                sizes=tuple(c.size for c in cams),
+            )
+            object.__setattr__(self, "_arrays", cached)
+        return cached
+
     def project(self, xyz_world: np.ndarray) -> np.ndarray:
         """Project points into every camera.
 
         xyz_world : (N, 3) float, m, world frame (a single (3,) point is taken as N = 1).
         Returns (C, N, 2) float64 distorted pixels, px; NaN where the point is NaN or
         behind that camera (points outside the image are *not* masked).
+
+        The arithmetic of :meth:`Camera.project` (the exact R, then ``cv2.projectPoints``
+        with zero extrinsics), with the input checked once for all cameras: the stages
+        call this every frame (the predictions in every view).
         """
-        return np.stack([cam.project(xyz_world) for cam in self.cameras])
+        xyz = np.asarray(xyz_world, dtype=np.float64)
+        if xyz.ndim == 1:
+            xyz = xyz[None, :]
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"xyz_world: expected (N, 3), got {xyz.shape}")
+        a = self.arrays()
+        out = np.full((len(self.cameras), xyz.shape[0], 2), np.nan)
+        zero = np.zeros(3)
+        for c in range(len(self.cameras)):
+            R, t = a.R[c], a.t[c]
+            z = xyz @ R[2] + t[2]
+            ok = np.isfinite(z) & (z > 1e-9)
+            if ok.any():
+                uv, _ = cv2.projectPoints((xyz[ok] @ R.T + t)[:, None, :], zero, zero, a.K[c], a.dist[c])
+                out[c, ok] = uv.reshape(-1, 2)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class RigArrays:
+    """A rig's cameras as camera-first arrays, for the stages that loop over views.
+
+    K : (C, 3, 3) px; dist : (C, 5) OpenCV's k1 k2 p1 p2 k3; R : (C, 3, 3) and t : (C, 3) m,
+    ``cam_from_world``; centres : (C, 3) m, world; sizes : C ImageSize (height, width).
+    """
+
+    K: np.ndarray
+    dist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    centres: np.ndarray
+    sizes: tuple
 
 
 # --------------------------------------------------------------------------- reading
