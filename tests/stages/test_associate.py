@@ -317,7 +317,7 @@ def test_kernel_agrees_with_numpy(rig4, seed):
 
 
 def test_kernel_agrees_with_numpy_through_a_flip(rig4):
-    """Feet tracked the wrong way round against the facing: after flip_frames frames the
+    """Feet tracked the wrong way round against the facing: after flip_s (in frames) the
     standing check swaps them ("flip:feet"), in both paths on the same frame."""
     fast, ref = _pair(rig4)
     pred = np.full((len(BLOBS), 3), np.nan)
@@ -347,11 +347,11 @@ def _tracked_both(rig, points, cuffs, pred, frames: int, **config):
         yield a
 
 
-def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
+def test_narrow_stance_swapped_flips_after_drift_s(rig4):
     """Feet 6 cm apart sideways (a narrow gait), tracked the wrong way round: under
     flip_lateral_m, so only the slight-contradiction score (drift_*) can flip them. Both
-    paths flip on the same frame, the drift_frames-th frame with a prediction; with the
-    labels right, or with that score off, nothing flips."""
+    paths flip on the same frame, the drift_s x 30-th frame with a prediction (30 fps, the
+    default); with the labels right, or with that score off, nothing flips."""
     points = dict(POINTS)
     points[LF], points[RF] = np.array([0.06, 0.03, 0.05]), np.array([-0.04, -0.03, 0.05])
     cuffs = dict(CUFFS)
@@ -372,16 +372,16 @@ def test_narrow_stance_swapped_flips_after_drift_frames(rig4):
         return out
 
     swapped = (points[RF], points[LF])
-    assert flip_frames(swapped)[0] == AssociateConfig().drift_frames
-    assert flip_frames(swapped, drift_frames=10_000) == []
+    assert flip_frames(swapped)[0] == round(AssociateConfig().drift_s * 30)
+    assert flip_frames(swapped, drift_s=1000.0) == []
     assert flip_frames((points[LF], points[RF])) == []
 
 
-def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
+def test_hands_on_the_wrong_side_flip_after_hand_flip_s(rig4):
     """Hands tracked the wrong way round, one behind the trunk: the hand labelled left is
     beyond the torso on the right and not in front of it, which the arm cannot do. Both
-    paths swap them ("flip:hands") on the same frame, the hand_flip_frames-th with a
-    prediction. Crossed arms, hands across in front of the chest, are left alone."""
+    paths swap them ("flip:hands") on the same frame, the hand_flip_s x 30-th with a
+    prediction (30 fps). Crossed arms, hands across in front of the chest, are left alone."""
 
     def flips(left_hand, right_hand, pred_hands) -> list[int]:
         points = dict(POINTS)
@@ -396,12 +396,12 @@ def test_hands_on_the_wrong_side_flip_after_hand_flip_frames(rig4):
             out += [f] if "flip:hands" in a.flags else []
             # relabel offline: the first flip goes back to frame 0, the labelling from
             # the facing just before the run; a later one to the start of its run
-            n = f if len(out) == 1 else AssociateConfig().hand_flip_frames - 1
+            n = f if len(out) == 1 else round(AssociateConfig().hand_flip_s * 30) - 1
             assert a.relabel == ((("hands", n),) if "flip:hands" in a.flags else ())
         return out
 
     behind, beside = np.array([-0.20, 0.20, 0.95]), np.array([0.0, -0.25, 1.0])  # left, right
-    assert flips(behind, beside, (beside, behind))[0] == AssociateConfig().hand_flip_frames
+    assert flips(behind, beside, (beside, behind))[0] == round(AssociateConfig().hand_flip_s * 30)
     assert flips(behind, beside, (behind, beside)) == []
     crossed_left, crossed_right = np.array([0.30, -0.18, 1.15]), np.array([0.28, 0.18, 1.25])
     assert flips(crossed_left, crossed_right, (crossed_left, crossed_right)) == []
@@ -416,7 +416,8 @@ def test_hands_side_score_counts_wrong_frames_and_is_worn_down_by_right_ones(rig
     torso, facing = np.zeros(3), np.array([1.0, 0.0, 0.0])
     behind_right, front_left = np.array([-0.05, -0.20, 1.0]), np.array([0.30, 0.05, 1.1])
     behind_left = np.array([-0.05, 0.20, 1.0])
-    n = AssociateConfig().hand_flip_frames
+    n = stage.hand_flip_frames
+    assert n == round(AssociateConfig().hand_flip_s * 30)  # 30 fps, the default
     flags: list[str] = []
     # labelled (X0 = left): the "left" hand behind on the right, every other frame
     for f in range(2 * n - 2):
@@ -612,7 +613,7 @@ def test_wide_feet_seen_with_a_facing_60_degrees_off_do_not_flip(rig4):
     """The standing check's clear test holds with the facing turned 30 degrees either way
     too (flip_facing_tol_rad): feet wide apart, 40 cm fore and aft and 30 cm sideways, look
     20 cm crossed from a facing 60 degrees off, but not from one 30 degrees off. Both paths;
-    with no tolerance they flip after flip_frames."""
+    with no tolerance they flip after flip_s (in frames)."""
     from blobmocap.stages import _associate_kernels as ak
 
     L, R = np.array([0.20, 0.15, 0.05]), np.array([-0.20, -0.15, 0.05])  # facing +x: left = +y
@@ -630,13 +631,13 @@ def test_wide_feet_seen_with_a_facing_60_degrees_off_do_not_flip(rig4):
             if stage._standing_check([L, R], facing, "feet", flags, False):
                 ref.append(f)
             swap, flag = ak.decide(pts, 2, pts, True, facing, state, 0.35, 0.06, 0.06, 0.15, cfg.flip_lateral_m,
-                                   cfg.flip_frames, cfg.drift_lateral_m, cfg.drift_frames, np.cos(tol), np.sin(tol))
+                                   stage.flip_frames, cfg.drift_lateral_m, stage.drift_frames, np.cos(tol), np.sin(tol))
             if flag == ak.FLAG_FLIP:
                 fast.append(f)
         return ref, fast
 
     assert flips(AssociateConfig().flip_facing_tol_rad) == ([], [])
-    n = AssociateConfig().flip_frames
+    n = round(AssociateConfig().flip_s * 30)
     assert flips(0.0) == ([n - 1], [n - 1])
 
 

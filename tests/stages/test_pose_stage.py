@@ -242,7 +242,7 @@ def test_smooth_sequence_gives_continuous_dofs() -> None:
     q = smooth_sequence()
     J = forward_kinematics(q, DIMS)
     # No heading or neck memory: each frame is then exact (memory lags a turn).
-    exact = PoseConfig(swivel=SWIVEL, heading_memory=0.0, neck_memory=0.0)
+    exact = PoseConfig(swivel=SWIVEL, heading_memory_s=0.0, neck_memory_s=0.0)
     dofs, joints = solve_sequence(blob_centres(J), None, DIMS, exact)
     assert dofs.shape == (len(q), 23) and joints.shape == J.shape
     np.testing.assert_allclose(joints, J, atol=1e-3)
@@ -306,7 +306,7 @@ def test_toe_hints_steer_the_heading_when_the_feet_line_misleads() -> None:
     for limb, swing in ((2, 0.35), (3, -0.35)):  # left leg forward, right leg back
         q[IDX[limb]] = (-math.pi / 2 + abs(swing), 0.0 if swing > 0 else math.pi, 0.2, 0.3)
     J = forward_kinematics(q, DIMS)
-    cfg = PoseConfig(swivel=SWIVEL, heading_memory=0.0)
+    cfg = PoseConfig(swivel=SWIVEL, heading_memory_s=0.0)
     plain = PoseStage().open(DIMS, cfg).process(blobs3d(blob_centres(J)))
     hinted = PoseStage().open(DIMS, cfg).process(blobs3d(blob_centres(J)), J[HINT_JOINTS])
     pan = lambda p: math.atan2(*rotation_matrix(p.dofs[3:6])[[1, 0], 0])  # noqa: E731
@@ -327,7 +327,7 @@ def test_a_swinging_foot_steers_the_heading_less() -> None:
     xyz[rf] += np.array([0.0, 0.0, 0.10]) - 0.10 * fwd
     back = np.array([math.cos(0.4 + 2.2), math.sin(0.4 + 2.2), 0.0])  # back and to the side
     hints[3] = xyz[rf] - 0.12 * back + np.array([0.0, 0.0, 0.02])  # its toe cue points that way
-    cfg = PoseConfig(swivel=SWIVEL, heading_memory=0.0, feet_line_weight=0.0)
+    cfg = PoseConfig(swivel=SWIVEL, heading_memory_s=0.0, feet_line_weight=0.0)
     pan = lambda p: math.atan2(*rotation_matrix(p.dofs[3:6])[[1, 0], 0])  # noqa: E731
     plain = PoseStage().open(DIMS, cfg).process(blobs3d(xyz), hints)
     lifted = PoseStage().open(DIMS, dataclasses.replace(cfg, toe_lift_m=0.08)).process(blobs3d(xyz), hints)
@@ -362,7 +362,7 @@ def test_open_and_config_validation() -> None:
         stage.solve(np.zeros((5, 3)))
     with pytest.raises(ValueError, match="hints"):
         stage.solve(np.zeros((6, 3)), np.zeros((2, 3)))
-    for bad in (dict(neck="tilt"), dict(hint_weight=1.5), dict(heading_memory=-1.0), dict(swivel="best"),
+    for bad in (dict(neck="tilt"), dict(hint_weight=1.5), dict(heading_memory_s=-1.0), dict(swivel="best"),
                 dict(max_iter=-1), dict(feet_line_soft_m=0.0), dict(height_m=-1.0)):
         with pytest.raises(ValueError):
             PoseConfig(**bad)
@@ -534,13 +534,13 @@ def test_calibrate_measures_the_subject_from_a_session() -> None:
 
 
 def test_online_estimation_settles_and_freezes() -> None:
-    """Online, the estimate follows the data over the first ``estimate_frames`` frames and
-    then stays; every frame stays fast enough for video rate."""
+    """Online, the estimate follows the data over the first ``estimate_s`` (60 frames at
+    30 fps) and then stays; every frame stays fast enough for video rate."""
     rng = np.random.default_rng(43)
     q = _subject_session(rng, DIMS, n=120)
     J = forward_kinematics(q, DIMS)
     xyz, hints = blob_centres(J), cuff_hints(J, 0.025, 0.025)
-    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, estimate_frames=60, estimate_every=15)
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, estimate_s=2.0, estimate_every_s=0.5)
     stage = PoseStage().open(DIMS, cfg)
     seen = []
     for f in range(len(q)):
@@ -601,7 +601,7 @@ def test_a_head_thrust_midway_is_told_from_a_trunk_lean_by_the_trunk_axes() -> N
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     axes[1::3] = np.nan  # measured on some frames only, as the runner does
     cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, hint_swivel_weight=0.0)
-    assert cfg.lean_window_frames is not None
+    assert cfg.lean_window_s is not None
     leans = {}
     for name, trunk_axes in (("without", None), ("with", axes)):
         stage = PoseStage().open(DIMS, cfg)
@@ -671,8 +671,8 @@ def test_image_settings_and_new_config_validation() -> None:
         if name != "hint_gate_m":
             assert getattr(cfg, name) == value
     assert cfg.hint_gate_m == 0.05
-    for bad in ({"hint_gate_m": -0.1}, {"arm_hint_offset_m": float("nan")}, {"estimate_frames": 0},
-                {"estimate_every": 1.5}, {"leg_hint_swivel_weight": 2.0}, {"neck": "nod"}):
+    for bad in ({"hint_gate_m": -0.1}, {"arm_hint_offset_m": float("nan")}, {"estimate_s": 0.0},
+                {"estimate_every_s": -0.5}, {"lean_window_s": 0.0}, {"foot_hold_s": float("nan")}, {"leg_hint_swivel_weight": 2.0}, {"neck": "nod"}):
         with pytest.raises(ValueError):
             PoseConfig(**bad)
 
@@ -764,7 +764,7 @@ def test_arm_reach_flexion_lengthens_the_links_by_the_law_of_cosines() -> None:
         assert a / b == pytest.approx(prior.upper_arm / prior.forearm)
 
 
-# -- the offline heading smoother (PoseConfig.heading_smooth_frames) -------------------------
+# -- the offline heading smoother (PoseConfig.heading_smooth_s) -----------------------------
 from blobmocap.stages.pose import smooth_directions  # noqa: E402
 
 
@@ -789,7 +789,7 @@ def test_smooth_directions_averages_unit_vectors_and_bridges_gaps() -> None:
 
 def test_calibrate_smooths_the_heading_over_time() -> None:
     """A slowly turning subject whose foot blobs and cuffs carry 1.5 cm of noise (the
-    heading's cues: feet line and toes): with heading_smooth_frames each frame gets the
+    heading's cues: feet line and toes): with heading_smooth_s each frame gets the
     centred average of the headings around it, nearer the truth than its own; a frame
     solved without its index, or outside the session, keeps the per-frame heading."""
     rng = np.random.default_rng(61)
@@ -800,7 +800,7 @@ def test_calibrate_smooths_the_heading_over_time() -> None:
     xyz[:, feet] += rng.normal(0.0, 0.015, (len(q), 2, 3))
     hints[:, 2:] += rng.normal(0.0, 0.015, (len(q), 2, 3))
     cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length")
-    assert cfg.heading_smooth_frames == 8.0
+    assert cfg.heading_smooth_s * 30 == 8.0
 
     def heading_error(stage: PoseStage, frames: bool = True) -> np.ndarray:
         out = []
@@ -812,7 +812,7 @@ def test_calibrate_smooths_the_heading_over_time() -> None:
 
     smoothed = PoseStage().open(DIMS, cfg)
     smoothed.calibrate(xyz, hints)
-    plain = PoseStage().open(DIMS, dataclasses.replace(cfg, heading_smooth_frames=None))
+    plain = PoseStage().open(DIMS, dataclasses.replace(cfg, heading_smooth_s=None))
     plain.calibrate(xyz, hints)
     err_smooth, err_plain = heading_error(smoothed), heading_error(plain)
     assert np.mean(err_smooth) < 0.7 * np.mean(err_plain)  # observed 0.4
@@ -832,8 +832,8 @@ def test_calibrate_smooths_the_heading_over_time() -> None:
     smoothed.calibrate(gap, hints)
     assert smoothed._heading_plan.shape == (len(q), 3)
     assert np.mean(heading_error(smoothed)) < 0.7 * np.mean(err_plain)
-    with pytest.raises(ValueError, match="heading_smooth_frames"):
-        PoseConfig(heading_smooth_frames=0.0)
+    with pytest.raises(ValueError, match="heading_smooth_s"):
+        PoseConfig(heading_smooth_s=0.0)
 
 
 def test_an_ankle_cuff_nearer_the_other_foot_is_dropped() -> None:
@@ -855,7 +855,7 @@ def test_an_ankle_cuff_nearer_the_other_foot_is_dropped() -> None:
 def test_a_foot_keeps_its_direction_while_its_cuff_is_hidden() -> None:
     """A standing pose whose left knee plane is turned 0.5 rad from the swivel model's:
     the foot blob alone puts the ankle where the model's plane would (cm off), the cuff
-    puts it right. With foot_hold_frames the cuff's foot direction carries the ankle
+    puts it right. With foot_hold_s the cuff's foot direction carries the ankle
     through frames without the cuff (flag foot_held), until the hold runs out."""
     rng = np.random.default_rng(63)
     q = plausible_pose(rng)
@@ -865,7 +865,7 @@ def test_a_foot_keeps_its_direction_while_its_cuff_is_hidden() -> None:
     ankle = HINT_JOINTS[2]
 
     def run(frames: int) -> tuple[list[float], list[tuple[str, ...]]]:
-        stage = PoseStage().open(DIMS, PoseConfig(swivel=SWIVEL, foot_hold_frames=frames))
+        stage = PoseStage().open(DIMS, PoseConfig(swivel=SWIVEL, foot_hold_s=frames / 30))
         err, flags = [], []
         for f in range(12):
             h = hints.copy()
@@ -882,12 +882,12 @@ def test_a_foot_keeps_its_direction_while_its_cuff_is_hidden() -> None:
     assert max(held[:8]) < 1e-6  # frames 3-7: the held direction, exact for a still foot
     assert all("foot_held:left_leg" in fl for fl in flags[3:8]) and "foot_held:left_leg" not in flags[8]
     assert held[8] == pytest.approx(plain[8], abs=1e-9)  # after 5 frames the hold ends
-    with pytest.raises(ValueError, match="foot_hold_frames"):
-        PoseConfig(foot_hold_frames=-1)
+    with pytest.raises(ValueError, match="foot_hold_s"):
+        PoseConfig(foot_hold_s=-1.0)
 
 
 def test_calibrate_smooths_the_torso_blob_about_the_head() -> None:
-    """axis_smooth_frames: a session whose torso blob jitters by 1.5 cm per frame: the
+    """axis_smooth_s: a session whose torso blob jitters by 1.5 cm per frame: the
     torso is put back on the smoothed head -> torso direction at its own distance from
     the head, and the pelvis comes out nearer the truth than from the raw blob."""
     from blobmocap.stages.pose import smooth_torso_direction
@@ -904,8 +904,8 @@ def test_calibrate_smooths_the_torso_blob_about_the_head() -> None:
     ok = np.arange(len(q)) != 7
     np.testing.assert_allclose(np.linalg.norm(out[ok] - xyz[ok, head], axis=1),
                                np.linalg.norm(xyz[ok, torso] - xyz[ok, head], axis=1))
-    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", heading_smooth_frames=None)
-    assert cfg.axis_smooth_frames == 2.0
+    cfg = PoseConfig.for_images(swivel=SWIVEL, estimate_torso_blob=False, neck="length", heading_smooth_s=None)
+    assert cfg.axis_smooth_s * 30 == 2.0
     pelvis = JOINT_INDEX["pelvis"]
 
     def pelvis_error(config: PoseConfig) -> float:
@@ -914,9 +914,9 @@ def test_calibrate_smooths_the_torso_blob_about_the_head() -> None:
         joints = np.array([stage.process(blobs3d(xyz[f], f), hints[f]).joints for f in range(len(q))])
         return float(np.nanmean(np.linalg.norm(joints[ok, pelvis] - J[ok, pelvis], axis=-1)))
 
-    assert pelvis_error(cfg) < 0.85 * pelvis_error(dataclasses.replace(cfg, axis_smooth_frames=None))  # observed 0.74
-    with pytest.raises(ValueError, match="axis_smooth_frames"):
-        PoseConfig(axis_smooth_frames=-1.0)
+    assert pelvis_error(cfg) < 0.85 * pelvis_error(dataclasses.replace(cfg, axis_smooth_s=None))  # observed 0.74
+    with pytest.raises(ValueError, match="axis_smooth_s"):
+        PoseConfig(axis_smooth_s=-1.0)
 
 
 def test_a_wrist_cuff_at_the_other_wrist_is_dropped() -> None:

@@ -376,7 +376,9 @@ def decide(points, nfound, pred, feet, facing, state, track_gate, ambiguous, sid
     unknown; all NaN: none); feet: the pair is the feet (the sideways test and the
     standing check); facing (3,) or NaN; state (2,) int64, the standing check's two
     counts (frames in a row of a clear contradiction; the slight-contradiction score),
-    updated in place. Returns (swap, flag code FLAG_*).
+    updated in place; flip_frames, drift_frames: the counts that swap the feet (frames:
+    Associate.open converts AssociateConfig's seconds at the session's fps). Returns
+    (swap, flag code FLAG_*).
     """
     X0 = points[0]
     X1 = points[1]

@@ -29,16 +29,19 @@ candidates: sock regions); the labels are decided once, in 3-D:
    check swaps the feet (both on the floor) when their labels contradict the facing clearly
    (``flip_lateral_m``, and still with the facing turned ``flip_facing_tol_rad`` either
    way: on CMU 131_01 at ``--seed 2`` a facing 60° off made wide-apart feet look crossed)
-   for ``flip_frames`` frames in a row, or slightly but lastingly:
+   on every frame for ``flip_s`` seconds, or slightly but lastingly:
    a score counts up on every frame with the left foot ``drift_lateral_m`` on the right
-   and down on every frame with it that far on the left, and swaps at ``drift_frames``.
+   and down on every frame with it that far on the left, and swaps at ``drift_s`` seconds'
+   worth of frames.
    A narrow gait puts the feet 6 cm apart sideways: labels swapped where such feet
    merged in the views never contradict by 10 cm, but do by 3 cm on most frames (the
    Bandai dataset-1 walk of ``bench/accuracy.py --held-out --seed 1``; no other session
    of the benchmark, seeds 0 and 1, changes). The hands have a side check of their own
    (``_hands_check``): a hand beyond the torso on the other side and not in front of it
    is the other hand, once such frames outnumber those that bear the labels out by
-   ``hand_flip_frames``.
+   ``hand_flip_s`` seconds' worth. (The durations are counted in frames of the session's
+   rate, ``Associate.open(..., fps=...)``: evidence counts per frame seen, so a frame a
+   live stream drops adds nothing and one frame after a gap cannot fire a check.)
 
 The stage returns, per view, a Blobs2D whose hand and foot entries are the
 supporting candidates (NaN where a view supports neither), so the 3DPM (Fuse3D) fuses
@@ -57,7 +60,7 @@ import numpy as np
 from blobmocap.conventions import BLOB_INDEX, BLOBS
 from blobmocap.geometry.camera import Camera
 from blobmocap.geometry.rays import _PARALLEL_SIN2, reliability
-from blobmocap.stages.track2d import Candidates, Tracked2D
+from blobmocap.stages.track2d import Candidates, Tracked2D, frames_of, session_fps
 from blobmocap.types import Blobs2D, Blobs3D
 
 LH, RH, LF, RF = (BLOB_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
@@ -85,22 +88,26 @@ class AssociateConfig:
     support_px: float = 10.0  # a candidate within this of a projection supports it (px)
     min_sep_m: float = 0.08  # two hands (feet) are at least this far apart
     track_gate_m: float = 0.35  # a point farther than this from a prediction is not it
-    flip_frames: int = 15
+    #: s, how long the feet's labels must contradict the facing clearly, on every frame,
+    #: before they swap (15 frames at 30 fps)
+    flip_s: float = 0.5
     flip_lateral_m: float = 0.10  # the left foot this far on the right contradicts the facing
     #: ... with the facing turned by this either way too (rad): a facing estimate that far
     #: off must not make feet wide apart look crossed
     flip_facing_tol_rad: float = 0.5236
     #: a slight contradiction that lasts: each grounded frame with the left foot this far
     #: on the right scores 1, each with it this far on the left takes 1 off (not below 0);
-    #: the feet swap at drift_frames (a narrow gait's feet, under flip_lateral_m apart)
+    #: the feet swap when the score reaches drift_s seconds' worth of frames (a narrow
+    #: gait's feet, under flip_lateral_m apart; 30 frames at 30 fps)
     drift_lateral_m: float = 0.03
-    drift_frames: int = 30
+    drift_s: float = 1.0
     #: a hand this far beyond the torso blob on the other side, and less than hand_front_m
     #: in front of it, is on the wrong side: such a frame scores 1, one where only the
-    #: labels as they are fit takes 1 off; the hands swap at hand_flip_frames
+    #: labels as they are fit takes 1 off; the hands swap when the score reaches
+    #: hand_flip_s seconds' worth of frames (15 frames at 30 fps)
     hand_cross_m: float = 0.10
     hand_front_m: float = 0.10
-    hand_flip_frames: int = 15
+    hand_flip_s: float = 0.5
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
@@ -169,13 +176,27 @@ class Associate:
       About 0.35 ms a frame-set of 4 views (one core) against 1.4 ms with the kernels
       of the hypotheses and support only, and 2.2 ms for the numpy path.
 
-    The camera constants are stacked at ``open``."""
+    The camera constants are stacked at ``open``, and the side checks' durations turned
+    into frames of the session's rate (``flip_frames``, ``drift_frames``,
+    ``hand_flip_frames``: the nearest whole number, at least 1)."""
 
-    def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig()) -> "Associate":
+    def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig(), *,
+             fps: float = 30.0) -> "Associate":
+        """cameras: the calibrated views; height_m: the subject's stature (the metre
+        settings are for 1.70 m); fps: the session's frame rate."""
         if config.kernel not in ("numba", "numpy"):
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
+        fps = session_fps(fps, "Associate.open")
+        for name in ("flip_s", "drift_s", "hand_flip_s"):
+            value = getattr(config, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"config.{name}: expected a duration > 0 s, got {value!r}")
         self.cams = list(cameras)
         self.cfg = config
+        self.fps = fps
+        self.flip_frames, self.drift_frames, self.hand_flip_frames = (
+            frames_of(s, fps) for s in (config.flip_s, config.drift_s, config.hand_flip_s)
+        )
         self._ak = None
         if config.kernel == "numba":
             try:
@@ -391,8 +412,8 @@ class Associate:
             swap, flag = ak.decide(
                 pts, nf, _NAN23 if pred is None or relabel else pred[[a, b]], name == "feet", facing_now, self._disagree,
                 float(cfg.track_gate_m), float(cfg.ambiguous_m), float(cfg.side_margin_m),
-                float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), int(cfg.flip_frames),
-                float(cfg.drift_lateral_m * self.scale), int(cfg.drift_frames),
+                float(cfg.grounded_m * self.scale), float(cfg.flip_lateral_m * self.scale), self.flip_frames,
+                float(cfg.drift_lateral_m * self.scale), self.drift_frames,
                 math.cos(cfg.flip_facing_tol_rad), math.sin(cfg.flip_facing_tol_rad))
             if flag != ak.FLAG_NONE:
                 flags.append(_FLAG_NAMES[flag] + name)
@@ -760,7 +781,7 @@ class Associate:
             self._disagree[1] += 1
         elif side > drift and self._disagree[1] > 0:
             self._disagree[1] -= 1
-        flip = bool(self._disagree[0] >= self.cfg.flip_frames or self._disagree[1] >= self.cfg.drift_frames)
+        flip = bool(self._disagree[0] >= self.flip_frames or self._disagree[1] >= self.drift_frames)
         if flip:
             self._disagree[:] = 0
         self._note_feet(before, self._disagree, flip)
@@ -777,7 +798,7 @@ class Associate:
         if flipped:
             starts = [
                 frame if before[k] == 0 else self._since[key]
-                for k, key, limit in ((0, "clear", self.cfg.flip_frames), (1, "drift", self.cfg.drift_frames))
+                for k, key, limit in ((0, "clear", self.flip_frames), (1, "drift", self.drift_frames))
                 if before[k] + 1 >= limit
             ]
             self._relabel.append(("feet", frame - min(starts, default=frame)))
@@ -796,7 +817,8 @@ class Associate:
         Crossed arms reach across in front. A frame where that holds of the labels, and
         not of the labels swapped, scores 1; one where it holds of the labels swapped
         only (a hand where its own label fits and the other's cannot) takes 1 off, down
-        to 0; other frames leave the score. At ``hand_flip_frames`` the hands are swapped
+        to 0; other frames leave the score. At ``hand_flip_frames`` (``hand_flip_s`` at
+        the session's fps) the hands are swapped
         (flag ``flip:hands``). Labels taken from the facing where one hand was behind the
         back and one in front, 65 cm apart fore and aft and 16 cm sideways (CMU 131_01),
         or where a runner's hands swung across (the Bandai dataset-2 run), are otherwise
@@ -827,11 +849,11 @@ class Associate:
             self._hands_wrong += 1
         elif as_swapped and not as_labelled and self._hands_wrong > 0:
             self._hands_wrong -= 1  # a hand where only its own label fits: evidence for it
-        if self._hands_wrong >= cfg.hand_flip_frames:
+        if self._hands_wrong >= self.hand_flip_frames:
             self._hands_wrong = 0
             flags.append("flip:hands")
             start = self._since["hands"]
-            if start - cfg.hand_flip_frames <= self._last_init["hands"] < start:
+            if start - self.hand_flip_frames <= self._last_init["hands"] < start:
                 # labelled from the facing shortly before, and only tracked since: that
                 # labelling is what went wrong
                 start = self._last_init["hands"]
@@ -843,13 +865,14 @@ class Associate:
 #: A hand point this near the head blob (m, 1.70 m subject) is only taken when the hand
 #: was tracked there (:func:`clear_of_head`): the head's radius (0.105 m) and a margin.
 HEAD_CLEAR_M = 0.15
-#: ... tracked there: fused in the previous frame within this of the point (m, 1.70 m).
-HEAD_TRACK_M = 0.10
+#: ... tracked there: fused in the previous frame no farther from the point than a hand
+#: moves in a frame at this speed (m/s, 1.70 m subject; 0.10 m a frame at 30 fps).
+HEAD_TRACK_MPS = 3.0
 
 
 def clear_of_head(
     assoc: Associated, head: np.ndarray, prev: Blobs3D | None, height_m: float = 1.70,
-    clear_m: float = HEAD_CLEAR_M, track_m: float = HEAD_TRACK_M,
+    clear_m: float = HEAD_CLEAR_M, track_mps: float = HEAD_TRACK_MPS, *, fps: float = 30.0,
 ) -> tuple[Associated, tuple[str, ...]]:
     """Drop a hand the association found at the head unless it was tracked there.
 
@@ -860,15 +883,18 @@ def clear_of_head(
     hand on the head (CMU 131_01: the left hand 50 cm off for 40 frames). A hand that
     touches the face is tracked there from where it was seen before, so a hand point
     within ``clear_m`` of the head blob ``head`` counts only when the previous frame's
-    fused hand (``prev``, views > 0) was within ``track_m`` of it; otherwise the hand's
-    rays and cuffs are removed (Fuse3D holds it) with the flag ``at_head:<hand>``.
+    fused hand (``prev``, views > 0) was within ``track_mps / fps`` (one frame's move at
+    the session's frame rate ``fps``) of it; otherwise the hand's rays and cuffs are
+    removed (Fuse3D holds it) with the flag ``at_head:<hand>``.
 
     Pure: returns a new Associated (or ``assoc`` itself when nothing changes) and the flags.
     """
+    fps = session_fps(fps, "clear_of_head")
     head = np.asarray(head, dtype=np.float64)
     if not np.all(np.isfinite(head)):
         return assoc, ()
     scale = height_m / 1.70
+    track_m = track_mps / fps
     drop = []
     for slot, blob in ((0, LH), (1, RH)):
         X = assoc.points[slot]

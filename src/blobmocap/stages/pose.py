@@ -7,17 +7,17 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    low-passed over frames, nods taken forward; ``neck="axis"``: the seed's pitch 0;
    ``neck="lean"``: a lean β0 measured over the session, below; offline it can follow
    the head's lasting changes against the trunk axis seen in the images,
-   ``lean_window_frames``).
+   ``lean_window_s``).
    Heading (pan, eq. 6): a weighted mean of forward cues perpendicular to the body axis:
    the feet line's normal with the left foot on the left (``feet_line_weight``,
    down-weighted when the feet are far apart, as in a stride, where the feet line runs
    *along* the heading: ``feet_line_soft_m``), each foot's ``foot blob - ankle hint``
    direction (feet point forward, ``toe_weight``; less as a foot rises above the other in
    its swing, ``toe_lift_m``) and the previous frame's heading
-   (``heading_memory``, a low-pass). Offline, :meth:`PoseStage.calibrate` can smooth
-   those headings over the session with a centred window (``heading_smooth_frames``) and
+   (``heading_memory_s``, a low-pass). Offline, :meth:`PoseStage.calibrate` can smooth
+   those headings over the session with a centred window (``heading_smooth_s``) and
    give each frame its smoothed heading instead, and smooth the direction head -> torso
-   blob (``axis_smooth_frames``: the torso blob, the shirt's centroid, jitters).
+   blob (``axis_smooth_s``: the torso blob, the shirt's centroid, jitters).
    Pelvis = torso blob - (neck_height - below) along the
    axis, where ``below`` (the torso blob's depth under the neck) is estimated from the data
    (:meth:`PoseStage._torso_below_neck`); neck_height/2 when ``estimate_torso_blob`` is off.
@@ -38,7 +38,7 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    and with ``arm_hint_other_wrist_m`` a wrist cuff at the other arm's wrist (clasped
    hands: the other sleeve).
    A foot seen without its cuff keeps the last cuff's foot direction for
-   ``foot_hold_frames`` (flag ``foot_held:<leg>``).
+   ``foot_hold_s`` (flag ``foot_held:<leg>``).
 3. *Limbs*. Swivel = the :class:`~blobmocap.body.ik.SwivelModel`'s characteristic
    angle; with hints it can be pulled towards the swivel the hint measures (the forearm
    direction fixes the elbow, the foot direction the knee's plane), by
@@ -74,12 +74,16 @@ measured from those instead (:func:`shoulder_breadth_samples`: the wrists' reach
 tell narrow shoulders with splayed arms from broad ones with straight arms; the skeletons
 of shared/data put the shoulder joints 10 to 18 cm from the midline), and the reach fits
 the shoulders' height and the arm. Online it estimates
-over its first ``estimate_frames`` frames (cheap statistics every ``estimate_every``
-frames, the arm fit every 4th time; ~2-3 ms on those frames) and then keeps the result;
+over its first ``estimate_s`` seconds (cheap statistics every ``estimate_every_s``,
+the arm fit every 4th time; ~2-3 ms on those frames) and then keeps the result;
 offline, :meth:`PoseStage.calibrate` runs two passes over the whole session first so
 that every frame is solved with the final estimate. Legs keep the prior's lengths: the
 hips' height and the leg length trade off against each other on straight-leg frames,
 and fitting them did not help (``bench/ik_replay.py``).
+
+Durations are settings in seconds (``*_s``); :meth:`PoseStage.open` turns them into frames
+of the session's rate (``fps``): the online and offline paths count frames, since
+:meth:`PoseStage.solve` and :meth:`PoseStage.calibrate` see rows, not times.
 
 ``Pose.joints`` is ``model.forward_kinematics(dofs)`` (tested equal to 1e-9 m), assembled
 from the solver's own points, which is cheaper. The per-frame path works in Python floats
@@ -99,6 +103,7 @@ import numpy as np
 from blobmocap.body import ik
 from blobmocap.body.model import BodyDims, rotation_matrix, standing_dofs
 from blobmocap.conventions import BLOB_INDEX, BLOBS, DOFS, JOINT_INDEX
+from blobmocap.stages.track2d import frames_of, session_fps
 from blobmocap.types import Blobs3D, Pose
 
 __all__ = [
@@ -142,9 +147,11 @@ class PoseConfig:
         axis is head - torso tilted back by the head lean β0 that ``estimate_dims``
         measures, 0 until measured; the pitch follows from β0 and the dims).
     max_neck_pitch : rad, the largest pitch "length" and "lean" report.
-    neck_memory : weight of the previous frame's (smoothed) head-torso distance in
-        "length" mode (0 = none): near upright the pitch is the arccos of that distance,
-        so a centimetre of blob noise would swing it by ~0.3 rad.
+    neck_memory_s : s, the memory of the (smoothed) head-torso distance in "length" mode
+        (0 = none): the previous frame's value weighs as much as this many seconds of
+        frames (0.1: 3 frames at 30 fps) against this frame's one. Near upright the pitch
+        is the arccos of that distance, so a centimetre of blob noise would swing it by
+        ~0.3 rad.
     feet_line_weight : weight of the eq. 6 feet-line cue of the heading.
     feet_line_soft_m : m or None. When set, the feet-line weight is divided by
         ``1 + (|feet line| / feet_line_soft_m)²``: a long feet line is a stride, whose
@@ -152,39 +159,43 @@ class PoseConfig:
     toe_weight : weight of each foot's ``foot blob - ankle hint`` direction (hints only),
         scaled by ``min(1, projected length / (foot/2))²`` so that a foot pointing along
         the body axis (toes down) counts little.
-    heading_memory : weight of the previous frame's heading (0 = none).
+    heading_memory_s : s, the weight of the previous frame's heading, as this many
+        seconds of frames (0.1: a weight of 3 at 30 fps; the cues' weights are per frame;
+        0 = none).
     toe_lift_m : m or None. A toe cue's weight falls linearly to 0 as its foot rises this
         far above the other foot: a foot in its swing hangs from the ankle, pointing down
         and back (None: no such test).
-    heading_smooth_frames : frames or None. Offline (:meth:`PoseStage.calibrate`), the
+    heading_smooth_s : s or None. Offline (:meth:`PoseStage.calibrate`), the
         headings of a pass over the session are smoothed by a centred Gaussian of this
         standard deviation, and each frame is then solved with its smoothed heading
-        (None: the per-frame cues and ``heading_memory`` alone). The cues are noisy from
+        (None: the per-frame cues and ``heading_memory_s`` alone). The cues are noisy from
         frame to frame (toes that swing, a feet line that turns with each stride) and the
         memory, a causal low-pass, lags behind turns; a centred window does neither.
-    axis_smooth_frames : frames or None. Offline, the direction head blob -> torso blob is
+    axis_smooth_s : s or None. Offline, the direction head blob -> torso blob is
         smoothed over the session by a centred Gaussian of this standard deviation and the
         torso blob put back on it at its own distance from the head: the shirt's centroid
         jitters from frame to frame as sleeves and arms move, the head blob far less, and
         the pelvis hangs from the torso blob along that direction.
-    lean_window_frames : frames or None. Offline, given the trunk's axes seen in the
+    lean_window_s : s or None. Offline, given the trunk's axes seen in the
         images (``calibrate(..., trunk_axes)``, :mod:`blobmocap.stages.trunk_axis`), the
         head's lean β0 (``neck="lean"``) may change during the session: by the lasting
         change of the head's lean against the trunk axis, a running median over this
-        many frames each side (:func:`head_lean_plan`). A head thrust forward midway (the
+        long each side (:func:`head_lean_plan`). A head thrust forward midway (the
         head moves, the shirt does not) is then not read as the trunk leaning back before
         it. None: β0 is constant.
     lean_deadband_rad : rad, changes under this are taken as the axis's noise and the
         rest shrunk by it (the shirt's axis moves with the arms).
 
-    The heading and neck defaults were chosen on the held-out real clips of
-    ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0): eq. 6
-    alone (soft None, memory 0) has median heading errors of 70-90° on walks and runs,
-    where the feet line runs along the heading mid-stride; soft 0.3 m + memory 3 brings
-    the mean over clips from 32° to 11° (MPJPE 6.6 → 4.6 cm); with exact hints the toe
-    cues (weight 3) give 4.5° (MPJPE 2.3 cm). ``neck="length"`` with memory 3 beat "axis"
-    at 0, 1 and 2 cm of blob noise (e.g. 4.3 vs 4.5 cm MPJPE at 1 cm); without the memory
-    it lost at 2 cm.
+    The durations are converted at :meth:`PoseStage.open` with the session's fps (to the
+    nearest whole frame, at least 1, where frames are counted; foot_hold_s may round to 0:
+    off). The heading and neck defaults were chosen on the held-out real clips of
+    ``bench/characteristic_angle.py`` (blobs made from the real joints, swivel 0, 30 fps):
+    eq. 6 alone (soft None, memory 0) has median heading errors of 70-90° on walks and
+    runs, where the feet line runs along the heading mid-stride; soft 0.3 m + memory 3
+    frames (0.1 s) brings the mean over clips from 32° to 11° (MPJPE 6.6 → 4.6 cm); with
+    exact hints the toe cues (weight 3) give 4.5° (MPJPE 2.3 cm). ``neck="length"`` with
+    memory 3 frames beat "axis" at 0, 1 and 2 cm of blob noise (e.g. 4.3 vs 4.5 cm MPJPE
+    at 1 cm); without the memory it lost at 2 cm.
     hint_weight : in [0, 1], the hint's share of a fused wrist/ankle.
     hint_swivel_weight : in [0, 1], how far the swivel is pulled from the model's towards
         the one the hint measures (0 = the model's, the seed's characteristic angle).
@@ -195,8 +206,8 @@ class PoseConfig:
         ``estimate_dims`` (the leg's = the arm's), else 0.
     hint_gate_m : m or None, drop a cuff hint whose distance from its blob is off the
         expected by more than this (None: keep all).
-    foot_hold_frames : frames. A foot whose cuff is not seen (hidden by the other leg, or
-        dropped) keeps, for up to this many frames, the direction ankle -> foot blob of
+    foot_hold_s : s. A foot whose cuff is not seen (hidden by the other leg, or
+        dropped) keeps, for up to this long, the direction ankle -> foot blob of
         the last frame that had one (world frame: a planted foot does not turn), and its
         ankle is placed from the blob along it (flag ``foot_held:<leg>``); without that
         (0, or later) the foot blob is the goal as the model places it, at a right angle
@@ -213,8 +224,8 @@ class PoseConfig:
     estimate_torso_blob : estimate the torso blob's depth below the neck (shirt centroids).
     estimate_dims : measure the subject from the data (module docstring), starting from
         the dims given to :meth:`PoseStage.open`.
-    estimate_frames, estimate_every : the online warm-up (frames) and how often (frames)
-        the estimate is refreshed during it.
+    estimate_s, estimate_every_s : s, the online warm-up and how often the estimate is
+        refreshed during it.
     trunk_lean_rad : rad, the trunk's mean forward lean assumed by ``neck="lean"``.
     fit_reach : with ``estimate_dims``, fit the shoulders and arm length (else only the
         blob/cuff geometry and the lean are measured).
@@ -223,7 +234,8 @@ class PoseConfig:
     arm_reach_flexion_rad : rad, the elbow's flexion at the arm's straightest in everyday
         motion: the fitted reach is the shoulder-wrist distance there, and the arm's links
         are longer by the law of cosines (0: the reach is the length).
-    torso_calib_frames, torso_min_frames : ``estimate_torso_blob``'s frames (see
+    torso_calib_s, torso_min_s : s, ``estimate_torso_blob``'s spans (the frames with
+        both blobs it takes, and over which it blends in, see
         :meth:`PoseStage._torso_below_neck`).
     slice_edge : how far the shoulder-level silhouette reaches beyond each shoulder joint,
         over the stature (0.045: 7.7 cm at 1.70 m), in :func:`shoulder_breadth_samples`.
@@ -245,15 +257,15 @@ class PoseConfig:
     swivel: ik.SwivelModel | str = "fitted"
     neck: Literal["length", "axis", "lean"] = "length"
     max_neck_pitch: float = 1.0
-    neck_memory: float = 3.0
+    neck_memory_s: float = 0.1
     feet_line_weight: float = 1.0
     feet_line_soft_m: float | None = 0.3
     toe_weight: float = 3.0
-    heading_memory: float = 3.0
+    heading_memory_s: float = 0.1
     toe_lift_m: float | None = None
-    heading_smooth_frames: float | None = None
-    axis_smooth_frames: float | None = None
-    lean_window_frames: int | None = None
+    heading_smooth_s: float | None = None
+    axis_smooth_s: float | None = None
+    lean_window_s: float | None = None
     lean_deadband_rad: float = 0.14
     hint_weight: float = 0.5
     hint_swivel_weight: float = 0.0
@@ -263,18 +275,18 @@ class PoseConfig:
     hint_gate_m: float | None = None
     leg_hint_other_foot: bool = False
     arm_hint_other_wrist_m: float | None = None
-    foot_hold_frames: int = 0
+    foot_hold_s: float = 0.0
     max_iter: int = 8
     estimate_torso_blob: bool = False  # on in the offline runner: image blobs are shirt centroids
     estimate_dims: bool = False
-    estimate_frames: int = 300
+    estimate_s: float = 10.0
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
     fit_sigma_m: float = 0.04
     arm_reach_flexion_rad: float = 0.0
-    estimate_every: int = 15
-    torso_calib_frames: int = 300
-    torso_min_frames: int = 15
+    estimate_every_s: float = 0.5
+    torso_calib_s: float = 10.0
+    torso_min_s: float = 0.5
     slice_edge: float = 0.045
     slice_hang_m: float = 0.25
     slice_min_rows: int = 20
@@ -292,10 +304,11 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.neck: expected 'length', 'axis' or 'lean', got {self.neck!r}")
         for name in (
             "max_neck_pitch",
-            "neck_memory",
+            "neck_memory_s",
             "feet_line_weight",
             "toe_weight",
-            "heading_memory",
+            "heading_memory_s",
+            "foot_hold_s",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -310,15 +323,12 @@ class PoseConfig:
                 continue
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"PoseConfig.{name}: expected a number in [0, 1], got {value!r}")
-        w = self.lean_window_frames
-        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
-            raise ValueError(f"PoseConfig.lean_window_frames: expected None or an int >= 1, got {w!r}")
         if not (math.isfinite(self.lean_deadband_rad) and self.lean_deadband_rad >= 0):
             raise ValueError(f"PoseConfig.lean_deadband_rad: expected a finite number >= 0, got {self.lean_deadband_rad!r}")
-        for name in ("heading_smooth_frames", "axis_smooth_frames"):
+        for name in ("heading_smooth_s", "axis_smooth_s", "lean_window_s"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
-                raise ValueError(f"PoseConfig.{name}: expected None or > 0 frames, got {value!r}")
+                raise ValueError(f"PoseConfig.{name}: expected None or a duration > 0 s, got {value!r}")
         if self.toe_lift_m is not None and not (math.isfinite(self.toe_lift_m) and self.toe_lift_m > 0):
             raise ValueError(f"PoseConfig.toe_lift_m: expected None or > 0 m, got {self.toe_lift_m!r}")
         if self.feet_line_soft_m is not None and not (self.feet_line_soft_m > 0):
@@ -329,12 +339,12 @@ class PoseConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
-        if isinstance(self.foot_hold_frames, bool) or not isinstance(self.foot_hold_frames, int) or self.foot_hold_frames < 0:
-            raise ValueError(f"PoseConfig.foot_hold_frames: expected an int >= 0, got {self.foot_hold_frames!r}")
-        for name in ("estimate_frames", "estimate_every", "torso_calib_frames", "torso_min_frames", "slice_min_rows"):
+        for name in ("estimate_s", "estimate_every_s", "torso_calib_s", "torso_min_s"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"PoseConfig.{name}: expected an int >= 1, got {value!r}")
+            if isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"PoseConfig.{name}: expected a duration > 0 s, got {value!r}")
+        if isinstance(self.slice_min_rows, bool) or not isinstance(self.slice_min_rows, int) or self.slice_min_rows < 1:
+            raise ValueError(f"PoseConfig.slice_min_rows: expected an int >= 1, got {self.slice_min_rows!r}")
         if not (self.tol_rad > 0):
             raise ValueError(f"PoseConfig.tol_rad: expected > 0, got {self.tol_rad!r}")
 
@@ -365,15 +375,15 @@ class PoseConfig:
 #: ``arm_reach_flexion_rad`` 0.4 (23 degrees: the links 2 % longer than the reach): the
 #: fitted arms came out short, the hanging arms straight where the real ones bend a little
 #: (chosen on the four clips, ``bench/ik_replay.py``: 1, 2, 3, 4 % gave 4.56, 4.55, 4.54, 4.55
-#: cm against 4.59; held out 4.28, 4.26, 4.26, 4.29 against 4.32). ``heading_smooth_frames``
-#: 8 (0.27 s at 30 frames/s): of 3, 4, 5, 6, 7, 8 and 10 frames (``bench/ik_replay.py --set``),
+#: cm against 4.59; held out 4.28, 4.26, 4.26, 4.29 against 4.32). ``heading_smooth_s``
+#: 8/30 (8 frames at 30 frames/s): of 3, 4, 5, 6, 7, 8 and 10 frames (``bench/ik_replay.py --set``),
 #: 8 gave the lowest MPJPE on the four clips (4.51 -> 4.39 cm; 10: 4.39) and on the held-out
 #: ones (4.06 -> 3.92; 10: 3.92); every value from 3 up moved one more 131_02 crossing-step
 #: frame over the swap margin (swaps 0.43 -> 0.58 %). ``leg_hint_other_foot`` and
-#: ``foot_hold_frames`` 15 were found on 131_02's crossing steps (an ankle cuff on the other
+#: ``foot_hold_s`` 0.5 (15 frames) were found on 131_02's crossing steps (an ankle cuff on the other
 #: leg's hem; a foot without its cuff placed 8-10 cm off); 12, 20, 30 and unlimited frames
 #: give the same figures (the four clips 4.39 -> 4.37 cm, swaps 0.58 -> 0.14 %; held out
-#: 3.92 -> 3.92, swaps 0.13 -> 0.20 %). ``axis_smooth_frames`` 2 (67 ms): 1, 1.5, 2 and 2.5
+#: 3.92 -> 3.92, swaps 0.13 -> 0.20 %). ``axis_smooth_s`` 2/30 (2 frames, 67 ms): 1, 1.5, 2 and 2.5
 #: frames gave 4.31, 4.31, 4.31, 4.32 cm on the four clips (from 4.37) and 3.91, 3.90, 3.90,
 #: 3.91 held out (from 3.92). ``arm_hint_other_wrist_m`` 0.07 was found on a third camera
 #: layout (``bench/accuracy.py --held-out --seed 2``): in the Bandai bow the hands are clasped
@@ -381,7 +391,7 @@ class PoseConfig:
 #: off); on the benchmark renders a fused wrist cuff that close to the other wrist was
 #: nearly always the other sleeve's, not its own wrist's. The seed-0 and seed-1 four clips
 #: do not change; their held-out sets go 3.90 -> 3.90 and 4.26 -> 4.25.
-#: ``lean_window_frames`` 30 (1 s each side) with ``lean_deadband_rad`` 0.14 (8 degrees),
+#: ``lean_window_s`` 1 (30 frames each side) with ``lean_deadband_rad`` 0.14 (8 degrees),
 #: the values set before measuring: CMU 131_02's head thrust (the four clips 4.26 -> 3.98
 #: cm at seed 0); deadbands of 0.2 and 0.25 give 4.01 and 4.05 there, the held-out sets
 #: within 0.03 cm either way (README, "The head's lean changing during a session").
@@ -392,14 +402,14 @@ IMAGE_SETTINGS: dict = {
     "hint_gate_m": 0.04,
     "leg_hint_other_foot": True,
     "arm_hint_other_wrist_m": 0.07,
-    "foot_hold_frames": 15,
+    "foot_hold_s": 0.5,
     "hint_swivel_weight": 0.25,
     "leg_hint_swivel_weight": 0.0,
     "toe_lift_m": 0.08,
     "arm_reach_flexion_rad": 0.4,
-    "heading_smooth_frames": 8.0,
-    "axis_smooth_frames": 2.0,
-    "lean_window_frames": 30,
+    "heading_smooth_s": 8 / 30,
+    "axis_smooth_s": 2 / 30,
+    "lean_window_s": 1.0,
 }
 
 
@@ -475,9 +485,16 @@ def _unwrap_rotvec(v: np.ndarray, previous: np.ndarray) -> np.ndarray:
 class PoseStage:
     """The IK stage: :class:`Blobs3D` (+ optional wrist/ankle hints) → :class:`Pose`.
 
-    Use ``stage = PoseStage().open(dims, config)``, then ``stage.process(blobs, hints)``
-    per frame in time order, then ``stage.close()``. Single-threaded; keeps the previous
-    frame's pose for continuity and holding. ``last_flags`` repeats the last pose's flags.
+    Use ``stage = PoseStage().open(dims, config, fps=...)``, then ``stage.process(blobs,
+    hints)`` per frame in time order, then ``stage.close()``. Single-threaded; keeps the
+    previous frame's pose for continuity and holding. ``last_flags`` repeats the last
+    pose's flags.
+
+    The config's durations at the session's frame rate ``fps`` (set by :meth:`open`):
+    ``neck_memory``, ``heading_memory`` (weights, in frames), ``heading_smooth_frames``,
+    ``axis_smooth_frames`` (Gaussian sigmas, frames, or None), ``lean_window_frames``
+    (or None), ``foot_hold_frames``, ``estimate_frames``, ``estimate_every``,
+    ``torso_calib_frames``, ``torso_min_frames`` (whole frames).
     """
 
     def __init__(self) -> None:
@@ -485,7 +502,21 @@ class PoseStage:
         self.dims: BodyDims | None = None
         self.prior_dims: BodyDims | None = None
         self._swivel = ik.SwivelModel()
+        self._set_fps(30.0)
         self._reset_state()
+
+    def _set_fps(self, fps: float) -> None:
+        """The config's durations in frames of ``fps`` (see the class docstring)."""
+        cfg = self.config
+        self.fps = fps
+        self.neck_memory, self.heading_memory = cfg.neck_memory_s * fps, cfg.heading_memory_s * fps
+        self.heading_smooth_frames = None if cfg.heading_smooth_s is None else cfg.heading_smooth_s * fps
+        self.axis_smooth_frames = None if cfg.axis_smooth_s is None else cfg.axis_smooth_s * fps
+        self.lean_window_frames = None if cfg.lean_window_s is None else frames_of(cfg.lean_window_s, fps)
+        self.foot_hold_frames = frames_of(cfg.foot_hold_s, fps, least=0)
+        self.estimate_frames, self.estimate_every = frames_of(cfg.estimate_s, fps), frames_of(cfg.estimate_every_s, fps)
+        self.torso_calib_frames = frames_of(cfg.torso_calib_s, fps)
+        self.torso_min_frames = frames_of(cfg.torso_min_s, fps)
 
     def _reset_state(self) -> None:
         self._dofs: np.ndarray | None = None  # (23,) previous output
@@ -506,13 +537,15 @@ class PoseStage:
         self._headings: list | None = None  # calibrate's heading pass: each frame's own forward, world
         self._forward_now: np.ndarray | None = None
         self._foot_world = [(0.0, 0.0, 0.0)] * 2  # last hinted ankle -> foot blob, world
-        self._foot_age = [10**9, 10**9]  # frames since
+        self._foot_age = [10**9, 10**9]  # frames since (foot_hold_frames)
         self._wrist_world: list[tuple | None] = [None, None]  # each arm's last solved wrist, m world
 
     # -- stage contract ---------------------------------------------------------
-    def open(self, dims: BodyDims | None = None, config: PoseConfig | None = None) -> PoseStage:
-        """Take the subject's dimensions (or None: ``config.height_m`` must then be set)
-        and the config. Returns ``self``."""
+    def open(self, dims: BodyDims | None = None, config: PoseConfig | None = None, *, fps: float = 30.0) -> PoseStage:
+        """Take the subject's dimensions (or None: ``config.height_m`` must then be set),
+        the config and the session's frame rate ``fps`` (frames per second: the config's
+        durations are counted in its frames). Returns ``self``."""
+        fps = session_fps(fps, "PoseStage.open")
         config = PoseConfig() if config is None else config
         if not isinstance(config, PoseConfig):
             raise ValueError(f"PoseStage.open: config expected a PoseConfig, got {type(config).__name__}")
@@ -523,6 +556,7 @@ class PoseStage:
         if not isinstance(dims, BodyDims):
             raise ValueError(f"PoseStage.open: dims expected BodyDims, got {type(dims).__name__}")
         self.config, self.prior_dims = config, dims
+        self._set_fps(fps)
         self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
         self._lean_plan: np.ndarray | None = None  # (F, 1) rad, calibrate's head-lean changes
         self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
@@ -568,7 +602,7 @@ class PoseStage:
         self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": []}
         self._est_frames = 0
         self._est_limit: int | None = None
-        self._reach_every = 4 * self.config.estimate_every  # online arm fits (0 = none)
+        self._reach_every = 4 * self.estimate_every  # online arm fits (0 = none)
         self._collect_only = False
         self._est_frozen = not self.config.estimate_dims
 
@@ -595,12 +629,12 @@ class PoseStage:
             and the arm's length only.
         trunk_axes : (F, 3) or None, per frame the trunk's axis from the shirt's silhouette
             (:func:`blobmocap.stages.trunk_axis.trunk_axis`, NaN rows where not measured):
-            with ``lean_window_frames`` and the smoothed headings, the head's lean β0 then
+            with ``lean_window_s`` and the smoothed headings, the head's lean β0 then
             follows its lasting changes against the trunk (:func:`head_lean_plan`).
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
-        stage estimates over its first ``estimate_frames`` frames instead). With
-        ``heading_smooth_frames``, a third pass records each frame's heading and smooths
+        stage estimates over its first ``estimate_s`` seconds instead). With
+        ``heading_smooth_s``, a third pass records each frame's heading and smooths
         it over time; :meth:`process` then gives frame ``blobs.frame`` (the row of ``xyz``)
         its smoothed heading.
         Returns the estimate. Needs ``estimate_dims``; otherwise the prior is kept.
@@ -617,8 +651,8 @@ class PoseStage:
             if trunk_axes.shape != (xyz.shape[0], 3):
                 raise ValueError(f"trunk_axes: expected ({xyz.shape[0]}, 3), got {trunk_axes.shape}")
         self._torso_plan = None
-        if self.config.axis_smooth_frames is not None:
-            self._torso_plan = smooth_torso_direction(xyz, self.config.axis_smooth_frames)
+        if self.axis_smooth_frames is not None:
+            self._torso_plan = smooth_torso_direction(xyz, self.axis_smooth_frames)
             xyz = xyz.copy()
             xyz[:, _TORSO] = np.where(np.isfinite(self._torso_plan), self._torso_plan, xyz[:, _TORSO])
         if self.config.estimate_dims:
@@ -646,16 +680,16 @@ class PoseStage:
             self._set_estimate(estimate_subject(self._samples, first, self.config))
             self._est_frozen = True
         self._heading_plan = None
-        if self.config.heading_smooth_frames is not None:
+        if self.heading_smooth_frames is not None:
             # Pass 3: the headings with the final estimate, smoothed over time.
             self._reset_state()
             self._headings = []
             self._run(xyz, hints)
-            self._heading_plan = smooth_directions(np.array(self._headings), self.config.heading_smooth_frames)
+            self._heading_plan = smooth_directions(np.array(self._headings), self.heading_smooth_frames)
         self._lean_plan = None
-        if trunk_axes is not None and self.config.lean_window_frames is not None and self._heading_plan is not None:
+        if trunk_axes is not None and self.lean_window_frames is not None and self._heading_plan is not None:
             plan = head_lean_plan(
-                xyz, self._heading_plan, trunk_axes, self.config.lean_window_frames, self.config.lean_deadband_rad
+                xyz, self._heading_plan, trunk_axes, self.lean_window_frames, self.config.lean_deadband_rad
             )
             self._lean_plan = plan[:, None]  # one column, read per frame like the other plans
         # (the passes above solve the rows with the smoothed torso, given no frame index)
@@ -745,7 +779,7 @@ class PoseStage:
         if not self._est_frozen and not self._collect_only:
             self._collect(rows, hint_rows)
             self._est_frames += 1
-            n, limit, every = self._est_frames, self._est_limit or self.config.estimate_frames, self.config.estimate_every
+            n, limit, every = self._est_frames, self._est_limit or self.estimate_frames, self.estimate_every
             if n >= limit or n % every == 0:
                 self._update_estimate(with_reach=n >= limit or (self._reach_every > 0 and n % self._reach_every == 0))
             if n >= limit:
@@ -789,13 +823,13 @@ class PoseStage:
         if self._estimate.torso_below_neck_m is not None:
             below = self._estimate.torso_below_neck_m
         if cfg.neck == "length":
-            if self._neck_length is not None and cfg.neck_memory > 0:
+            if self._neck_length is not None and self.neck_memory > 0:
                 # Low-pass the distance: near upright the pitch is arccos-sensitive to it.
-                length_s = (cfg.neck_memory * self._neck_length + length) / (cfg.neck_memory + 1.0)
+                smoothed = (self.neck_memory * self._neck_length + length) / (self.neck_memory + 1.0)
             else:
-                length_s = length
-            self._neck_length = length_s
-            pitch, beta = ik.neck_from_length(length_s, dims, cfg.max_neck_pitch, below)
+                smoothed = length
+            self._neck_length = smoothed
+            pitch, beta = ik.neck_from_length(smoothed, dims, cfg.max_neck_pitch, below)
         elif cfg.neck == "lean":
             beta = self._estimate.head_lean_rad or 0.0
             change = _plan_row(self._lean_plan, frame)
@@ -844,9 +878,9 @@ class PoseStage:
                     cues.append(toe)
                     weights.append(w)
         n_current = len(cues)
-        if self._x_prev is not None and cfg.heading_memory > 0:
+        if self._x_prev is not None and self.heading_memory > 0:
             cues.append(self._x_prev)
-            weights.append(cfg.heading_memory)
+            weights.append(self.heading_memory)
         forward = ik.heading_axis(axis, cues, weights) if cues else None
         if forward is not None and n_current:
             self._forward_now = forward  # this frame's own heading (calibrate's heading pass)
@@ -884,19 +918,20 @@ class PoseStage:
         where it lies depends on the clothes (how far the trousers come up, the sleeves).
         When the subject is upright, |head - torso blob| = head_center + below; nodding
         only shortens it. So the upright distance is a high percentile (the 90th) of the
-        distances seen so far (the first ``torso_calib_frames`` frames with both blobs),
-        and ``below`` follows, blended from nh/2 over the first ``torso_min_frames``.
+        distances seen so far (the first ``torso_calib_frames`` frames with both blobs:
+        ``torso_calib_s``), and ``below`` follows, blended from nh/2 over the first
+        ``torso_min_frames`` (``torso_min_s``).
         """
         cfg, dims = self.config, self.dims
         nh = dims.neck_height
         if not cfg.estimate_torso_blob:
             return 0.5 * nh
-        if len(self._lengths) < cfg.torso_calib_frames:
+        if len(self._lengths) < self.torso_calib_frames:
             self._lengths.append(length)
             # Blend in the estimate as evidence accumulates, so that it never jumps.
             upright = float(np.percentile(self._lengths, 90))
             estimate = min(max(upright - dims.head_center, 0.15 * nh), 0.85 * nh)
-            w = min(len(self._lengths) / cfg.torso_min_frames, 1.0)
+            w = min(len(self._lengths) / self.torso_min_frames, 1.0)
             self._below = (1.0 - w) * 0.5 * nh + w * estimate
         return self._below
 
@@ -936,7 +971,7 @@ class PoseStage:
             lower = self._lower[i]
             passes = 2 if hint_ok and blob_ok and i >= 2 and self._hint_offset[i] > 0 else 1
             held_foot = None
-            if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= cfg.foot_hold_frames:
+            if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= self.foot_hold_frames:
                 w = self._foot_world[i - 2]
                 held_foot = tuple(ik._vdot(col, w) for col in R_cols)  # body frame: R^T w
                 flags.append(f"foot_held:{name}")
@@ -964,7 +999,7 @@ class PoseStage:
                     tol=cfg.tol_rad,
                 )
                 lower = limb.lower
-            if i >= 2 and hint_ok and blob_ok and cfg.foot_hold_frames > 0:
+            if i >= 2 and hint_ok and blob_ok and self.foot_hold_frames > 0:
                 d = ik._vadd(blob, limb.end, -1.0)
                 n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
                 if n > 1e-6:
@@ -1308,7 +1343,8 @@ def head_lean_plan(
     xyz: np.ndarray, headings: np.ndarray, axes: np.ndarray, window: int, deadband_rad: float
 ) -> np.ndarray:
     """Per-frame changes (F,) rad of the head's forward lean from the trunk
-    (``lean_window_frames``): what :meth:`PoseStage.calibrate` adds to β0 on each frame.
+    (``PoseStage.lean_window_frames``: ``lean_window_s`` at the session's fps): what
+    :meth:`PoseStage.calibrate` adds to β0 on each frame.
 
     xyz : (F, 6, 3) m world blobs (the torso blob as calibrate smoothed it).
     headings : (F, 3) each frame's forward direction (calibrate's smoothed headings).
@@ -1347,7 +1383,8 @@ def head_lean_plan(
 
 
 def smooth_torso_direction(xyz: np.ndarray, sigma_frames: float) -> np.ndarray:
-    """Torso blobs (F, 3) on the smoothed direction from the head blob (``axis_smooth_frames``).
+    """Torso blobs (F, 3) on the smoothed direction from the head blob (``sigma_frames``:
+    ``axis_smooth_s`` x fps).
 
     xyz : (F, 6, 3) m world blobs. The unit direction head -> torso of each frame with
     both blobs is averaged over time (:func:`smooth_directions`) and the torso blob put at
@@ -1372,15 +1409,18 @@ def solve_sequence(
     hints: np.ndarray | None,
     dims: BodyDims,
     config: PoseConfig | None = None,
+    *,
+    fps: float = 30.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Offline IK of a whole sequence (one :class:`PoseStage` run frame by frame).
 
     xyz : (F, 6, 3) float m world, ``conventions.BLOBS`` order, NaN = unknown.
     hints : (F, 4, 3) float m world or None (wrist/ankle hints, see :meth:`PoseStage.process`).
+    fps : the sequence's frame rate (the config's durations are counted in its frames).
     Returns dofs (F, 23) float64 (``conventions.DOFS`` order) and joints (F, J, 3) m world.
     """
     xyz, hints = _sequence_arrays(xyz, hints)
-    stage = PoseStage().open(dims, config)
+    stage = PoseStage().open(dims, config, fps=fps)
     dofs = np.empty((xyz.shape[0], len(DOFS)))
     for i in range(xyz.shape[0]):
         dofs[i], _ = stage.solve(xyz[i], None if hints is None else hints[i])

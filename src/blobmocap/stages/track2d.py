@@ -20,8 +20,8 @@ Per frame, at the seed's internal resolution (320x240 by default):
    heuristic; the multi-view association (stages/associate.py) fixes that in 3-D.
 
 Tracking failure, per blob: no pixels within the search gate (lost), a jump larger
-than ``max_jump_px`` from the prediction, or two labels on one region that k-means
-cannot separate. A failed blob is reported as NaN with reliability 0 and re-labelled by
+than ``max_jump_wps`` allows from the prediction, or two labels on one region that
+k-means cannot separate. A failed blob is reported as NaN with reliability 0 and re-labelled by
 the heuristics on the next frame it is seen.
 
 Besides the six blobs, the stage reports *cuff points*: the centroid of the sleeve
@@ -38,6 +38,7 @@ hanging against the trunk is otherwise pulled towards the trunk's shirt.
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass
 
@@ -62,6 +63,20 @@ _CUFF_CLASS = (SHIRT, SHIRT, TROUSERS, TROUSERS)
 _LIMB_HEAD = np.array([*_SKIN_BLOBS, *_SOCK_BLOBS])
 
 
+def session_fps(fps, where: str) -> float:
+    """``fps`` (the session's frame rate, frames per second) as a float, checked: a finite
+    real number > 0, else ValueError naming ``where``. The stages' ``open`` take it to turn
+    their settings in seconds and speeds into frames and per-frame steps."""
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"{where}: fps expected the session's frame rate, a finite number > 0, got {fps!r}")
+    return float(fps)
+
+
+def frames_of(seconds: float, fps: float, least: int = 1) -> int:
+    """A duration (s) as the nearest whole number of frames at ``fps``, at least ``least``."""
+    return max(least, round(seconds * fps))
+
+
 def numba_warning() -> type[Warning]:
     """numba's warning class (imported only by the numba path)."""
     from numba.core.errors import NumbaWarning  # noqa: PLC0415
@@ -71,13 +86,17 @@ def numba_warning() -> type[Warning]:
 
 @dataclass(frozen=True)
 class Track2DConfig:
-    """Settings of the 2DPM. Pixel values are at the internal resolution."""
+    """Settings of the 2DPM. Pixel values are at the internal resolution; the gates are
+    speeds in image widths per second (``*_wps``), which :meth:`Track2D.open` turns into
+    px per frame at the internal width and the session's fps (the figures in brackets:
+    320 px wide, 30 fps)."""
 
     internal_width: int = 320  # the seed's 320x240
     n_min: int = 6  # least pixels for a blob to exist (eq. 3)
     min_region_px: int = 3  # smaller colour regions are noise
-    gate_px: float = 15.0  # search radius around a prediction (a hand moves < 10 px a frame)
-    max_jump_px: float = 40.0  # a larger jump from the prediction is a failure
+    #: search radius around a prediction, widths/s (15 px a frame; a hand moves < 10)
+    gate_wps: float = 1.40625
+    max_jump_wps: float = 3.75  # a larger jump from the prediction is a failure (40 px a frame)
     cuff_radius_px: float = 5.0  # ring around a hand/foot region for its cuff point
     #: A cuff ring must lie on one side of its part [our choice]: the mean resultant
     #: length of the unit vectors from the part's centroid to the ring's pixels is at
@@ -97,9 +116,10 @@ class Track2DConfig:
     #: bench/accuracy.py pooled MPJPE: 0 (whole ring) 4.83 cm, 1.5 4.70 (held out 4.74, 4.73).
     cuff_axis_ratio: float = 1.5
     kmeans_iters: int = 6
-    #: px per frame the foreground rectangle may grow or move before the search window
-    #: around the last one falls back to the whole frame; None: always the whole frame.
-    window_px: int | None = 12
+    #: how fast (widths/s) the foreground rectangle may grow or move before the search
+    #: window around the last one falls back to the whole frame (12 px a frame); None:
+    #: always the whole frame.
+    window_wps: float | None = 1.125
     #: The torso centroid's opening (§3 step 2, [our choice]): an ellipse this many px
     #: wide (at the low resolution, every 2nd internal px; odd) removes the long sleeves,
     #: narrower than it, from the shirt pixels and keeps the trunk, wider than it; raised
@@ -327,14 +347,28 @@ class Track2D:
     def __init__(self) -> None:
         self._open = False
 
-    def open(self, camera_name: str, image_size, lut, background, config: Track2DConfig = Track2DConfig()) -> "Track2D":
+    def open(self, camera_name: str, image_size, lut, background, config: Track2DConfig = Track2DConfig(), *,
+             fps: float = 30.0) -> "Track2D":
         """camera_name: the view; image_size: ImageSize of the full-resolution frames;
         lut: a colour.ColourLUT; background: a background.BackgroundModel learnt at the
-        internal resolution."""
+        internal resolution; fps: the session's frame rate, which turns the config's
+        speeds into the per-frame gates (``gate_px``, ``max_jump_px``, ``window_px``)."""
         from blobmocap.background import GAP_FRAC, OPEN_PX  # noqa: PLC0415
 
+        fps = session_fps(fps, "Track2D.open")
+        for name in ("gate_wps", "max_jump_wps", "window_wps"):
+            value = getattr(config, name)
+            if not (value is None and name == "window_wps") and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"config.{name}: expected a finite speed > 0 (image widths per second), got {value!r}")
         self.name = camera_name
         self.cfg = config
+        self.fps = fps
+        # the gates per frame, internal px: how far a blob (the rectangle) moves in one
+        # frame at the configured speed (speed x width first: exact at 320 px and 30 fps)
+        w = config.internal_width
+        self.gate_px = config.gate_wps * w / self.fps
+        self.max_jump_px = config.max_jump_wps * w / self.fps
+        self.window_px = None if config.window_wps is None else math.ceil(config.window_wps * w / self.fps - 1e-9)
         self.full_h, self.full_w = int(image_size[0]), int(image_size[1])
         self.scale = config.internal_width / self.full_w  # full → internal
         self.int_w = config.internal_width
@@ -371,7 +405,7 @@ class Track2D:
         # bounding_rect computes it for the whole frame, and the window's margin.
         self._gap = GAP_FRAC * (self.int_h + self.int_w) / 2.0
         self._edge = self._gap + OPEN_PX  # the rectangle must stay farther than this from an inner edge
-        self._margin = None if config.window_px is None else int(np.ceil(self._edge)) + 1 + int(config.window_px)
+        self._margin = None if self.window_px is None else int(np.ceil(self._edge)) + 1 + self.window_px
         # An integer down-scale lets the window be resized alone: INTER_AREA then averages
         # whole blocks, so the resized crop is exactly the crop of the resized frame.
         f = self.full_w // self.int_w
@@ -431,7 +465,7 @@ class Track2D:
         params = np.zeros(8)
         params[[_kernels.P_GATE, _kernels.P_JUMP, _kernels.P_MIN_REGION, _kernels.P_N_MIN, _kernels.P_ITERS, _kernels.P_SCALE,
                 _kernels.P_CUFF_SIDE, _kernels.P_CUFF_AXIS2]] = (
-            cfg.gate_px, cfg.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale, cfg.cuff_min_side,
+            self.gate_px, self.max_jump_px, cfg.min_region_px, cfg.n_min, cfg.kmeans_iters, self.scale, cfg.cuff_min_side,
             cfg.cuff_axis_ratio**2)
         self._params = params
         ids = np.zeros(10, np.int64)
@@ -595,7 +629,7 @@ class Track2D:
 
         # tracking failure checks: implausible jump from the prediction
         step = uv[_LIMB_HEAD] - pred[_LIMB_HEAD]
-        jumped = np.sqrt((step * step).sum(axis=1)) > self.cfg.max_jump_px  # NaN: not both known
+        jumped = np.sqrt((step * step).sum(axis=1)) > self.max_jump_px  # NaN: not both known
         if jumped.any():
             for b in _LIMB_HEAD[jumped]:
                 flags.append(f"jump:{BLOBS[b]}")
@@ -745,7 +779,7 @@ class Track2D:
         cents = [r[3] for r in regs]
         areas = [float(r[2]) for r in regs]
         radii = [math.sqrt(a / math.pi) for a in areas]
-        gate = self.cfg.gate_px
+        gate = self.gate_px
         pl = pred.tolist()
         tracked = [math.isfinite(u) and math.isfinite(v) for u, v in pl]
         dists: dict[int, list[float]] = {}
