@@ -299,10 +299,10 @@ def _header() -> str:
 
 
 #: for_images without its latest settings: before step 13, 12, 11, 10 and 8
-_BEFORE_13 = {"lean_window_frames": None}
-_BEFORE_12 = {**_BEFORE_13, "axis_smooth_frames": None}
-_BEFORE_11 = {**_BEFORE_12, "leg_hint_other_foot": False, "foot_hold_frames": 0}
-_BEFORE_10 = {**_BEFORE_11, "heading_smooth_frames": None}
+_BEFORE_13 = {"lean_window_s": None}
+_BEFORE_12 = {**_BEFORE_13, "axis_smooth_s": None}
+_BEFORE_11 = {**_BEFORE_12, "leg_hint_other_foot": False, "foot_hold_s": 0.0}
+_BEFORE_10 = {**_BEFORE_11, "heading_smooth_s": None}
 _BEFORE_8 = {**_BEFORE_10, "toe_lift_m": None, "arm_reach_flexion_rad": 0.0}
 #: ``--steps``: (label, settings); each row adds one thing to the one before.
 STEPS: tuple[tuple[str, dict], ...] = (

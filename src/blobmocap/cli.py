@@ -187,6 +187,61 @@ def _run_process(args) -> int:
 
 
 # -- demo --------------------------------------------------------------------------
+def _add_live(sub) -> None:
+    p = sub.add_parser(
+        "live",
+        help="run the method live: cameras (--camera) or the session's videos replayed as cameras",
+        description="Runs the stage graph concurrently (one worker process per group of cameras, the "
+        "head in this process) until Ctrl-C or the end of input; writes SESSION/output/ as process does, "
+        "one flushed row per frame, and publishes every pose on a ZeroMQ PUB socket (JSON; see "
+        "blobmocap.io.publish). Without --camera the session's own videos are replayed at their frame rate.",
+    )
+    p.add_argument("session", type=Path, help="session folder (calibration.toml, background/, colors/)")
+    p.add_argument("--camera", action="append", default=[], metavar="[NAME=]SOURCE",
+                   help="a live camera: an OpenCV device index or a URL (rtsp://...), bound to the calibration "
+                        "entry NAME, or to the entries in order when no NAME is given; repeat per camera "
+                        "(default: replay the session's videos)")
+    p.add_argument("--unpaced", action="store_true",
+                   help="replay the videos as fast as the pipeline goes, every frame (default: at their frame rate)")
+    p.add_argument("--no-smooth", action="store_true", help="no One-Euro filter on the pose (default: filtered)")
+    p.add_argument("--publish", default="tcp://127.0.0.1:5557",
+                   help="ZeroMQ address the poses are published on; 'none' for none (default: tcp://127.0.0.1:5557)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="processes for the cameras (default: one per CPU, at most one per camera)")
+    p.add_argument("--deadline", type=_positive_float, default=0.030,
+                   help="seconds the head waits for a frame's late views before fusing without them (default: 0.03)")
+    p.add_argument("--max-frames", type=_positive_int, default=None, help="stop after N frame-sets (default: no limit)")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.set_defaults(run=_run_live)
+
+
+def _run_live(args) -> int:
+    from blobmocap.runtime.live import LiveConfig, run_live  # noqa: PLC0415
+
+    devices = None
+    if args.camera:
+        from blobmocap.calib.rig import load_rig  # noqa: PLC0415
+        from blobmocap.io.session import session_paths  # noqa: PLC0415
+        from blobmocap.io.sources import parse_camera_args  # noqa: PLC0415
+
+        paths = session_paths(args.session)
+        if not paths.calibration.exists():
+            raise InputError(paths.calibration, "calibration file not found")
+        devices = parse_camera_args(args.camera, load_rig(paths.calibration).names)
+    publish = None if args.publish.lower() == "none" else args.publish
+    cfg = LiveConfig(devices=devices, realtime=not args.unpaced, lossless=args.unpaced, smooth=not args.no_smooth,
+                     publish=publish, workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
+                     status=not args.quiet)
+    if (args.session / "calibration.toml").exists():
+        _writable_dir(args.session / "output")
+    summary, stats = run_live(args.session, cfg)
+    lat = stats.latency()
+    p95 = "-" if lat["p95"] is None else f"{lat['p95']:.1f} ms"
+    print(f"live: {stats.frame_sets} frame-sets in {stats.seconds:.1f} s ({stats.fps():.1f} fps), latency p95 {p95}, "
+          f"dropped {stats.dropped}; wrote {args.session / 'output'}/")
+    return 0
+
+
 def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="render a short session from the clip shipped in the package, then capture it back")
     p.add_argument("--out", type=Path, default=Path("demo_session"), help="session folder (default: demo_session)")
@@ -228,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_synth(sub)
     _add_learn_colors(sub)
     _add_process(sub)
+    _add_live(sub)
     _add_demo(sub)
     return parser
 

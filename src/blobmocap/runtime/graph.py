@@ -69,7 +69,7 @@ class TrackNode:
 
         cfg = Track2DConfig(internal_width=settings.internal_width, kernel=settings.kernel)
         self.camera = camera
-        self.tracker = Track2D().open(camera.name, camera.size, lut, background, cfg)
+        self.tracker = Track2D().open(camera.name, camera.size, lut, background, cfg, fps=settings.fps)
         return self
 
     def process(self, view: ViewFrame):
@@ -110,7 +110,9 @@ class AssociateNode:
 
         self.height_m = height_m
         self.fuse_labels = Fuse3D().open(list(rig), Fuse3DConfig(kernel=settings.kernel))
-        self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=settings.kernel))
+        self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=settings.kernel),
+                                         fps=settings.fps)
+        self.fps = settings.fps
         return self
 
     def process(self, vs: ViewSet) -> _Associated:
@@ -124,7 +126,7 @@ class AssociateNode:
         labelled = self.fuse_labels.process_stacked(vs.frame, vs.t_us, uv, rel)
         assoc = self.associate.process(list(views), labelled.xyz[0], vs.expect.xyz)
         flags.extend(assoc.flags)
-        assoc, at_head = clear_of_head(assoc, labelled.xyz[1], vs.expect.last, self.height_m)
+        assoc, at_head = clear_of_head(assoc, labelled.xyz[1], vs.expect.last, self.height_m, fps=self.fps)
         flags.extend(at_head)
         return _Associated(vs, assoc, tuple(flags))
 
@@ -226,7 +228,7 @@ class PoseNode:
 
         # blobs and cuffs measured in images: the shirt centroid, cuffs up the limbs, the
         # subject's proportions measured from the session (see PoseConfig.for_images)
-        self.stage = PoseStage().open(dims, PoseConfig.for_images())
+        self.stage = PoseStage().open(dims, PoseConfig.for_images(), fps=settings.fps)
         self.use_cuffs = settings.use_cuffs
         return self
 
@@ -236,6 +238,34 @@ class PoseNode:
 
     def close(self) -> None:
         self.stage.close()
+
+
+class SmoothNode:
+    """``PoseFrame -> PoseFrame``: the One-Euro filter (stages/smooth.py) on the pose's
+    DOFs (its joints recomputed from them, with the body the pose stage fits now) and on
+    the 3-D blobs shown with it. The IK gets the unfiltered blobs: filtering both would
+    add the lag twice."""
+
+    def open(self, pose_stage, settings: GraphSettings) -> "SmoothNode":
+        from blobmocap.body.ik import pose_joints  # noqa: PLC0415
+        from blobmocap.stages.smooth import SmoothBlobs, SmoothPose  # noqa: PLC0415
+
+        self.blobs = SmoothBlobs().open()
+        self.pose = SmoothPose().open(lambda dofs: pose_joints(dofs, pose_stage.dims))
+        return self
+
+    def smooth_pose(self, pose):
+        return self.pose.process(pose)
+
+    def process(self, pf: PoseFrame) -> PoseFrame:
+        import dataclasses  # noqa: PLC0415
+
+        per = dataclasses.replace(pf.perceived, blobs3d=self.blobs.process(pf.perceived.blobs3d))
+        return PoseFrame(pf.frame, pf.t_us, per, self.pose.process(pf.pose), pf.flags)
+
+    def close(self) -> None:
+        self.blobs.close()
+        self.pose.close()
 
 
 class Head:
@@ -252,8 +282,6 @@ class Head:
         self.pose = PoseNode().open(dims, settings)
         self.smooth = None
         if settings.smooth:
-            from blobmocap.runtime.smoothing import SmoothNode  # noqa: PLC0415
-
             self.smooth = SmoothNode().open(self.pose.stage, settings)
         self.expectation = self.predict.expect(0)
         return self

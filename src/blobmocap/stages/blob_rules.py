@@ -22,11 +22,12 @@ class BlobRules:
     """``open(height_m)``, ``process(blobs) -> (blobs, flags)``, ``close()``; stateful (the
     feet's rule remembers the last frames): one instance per session, frames in order."""
 
-    def open(self, height_m: float, fps: float = 30.0) -> "BlobRules":
+    def open(self, height_m: float) -> "BlobRules":
+        """height_m: the subject's stature (the rules' distances scale with it; their
+        speeds are measured from the frames' capture times, so no frame rate is needed)."""
         from blobmocap.stages.associate import SplitMergedFeet  # noqa: PLC0415
 
         self.height_m = height_m
-        self.fps = fps
         self._split_feet = SplitMergedFeet(height_m)
         return self
 
