@@ -37,8 +37,10 @@ class SessionInputs:
         return self.paths, self.rig, self.info, self.videos, self.n_frames, self.lut, self.backgrounds
 
 
-def open_videos(paths, rig) -> tuple[list[Path], int]:
-    """The session's video per camera and their common frame count."""
+def open_videos(paths, rig, summary=None, same_length: bool = True) -> tuple[list[Path], int]:
+    """The session's video per camera and their common frame count (``same_length``
+    False: videos of different lengths are warned about and the longest counts; live
+    replays go on with the cameras that still have frames)."""
     from blobmocap.io.video import count_frames, find_video, iter_frames  # noqa: PLC0415
 
     sources = []
@@ -58,8 +60,10 @@ def open_videos(paths, rig) -> tuple[list[Path], int]:
         counts.append(n)
     if len(set(counts)) > 1:
         detail = ", ".join(f"{c.name}: {n}" for c, n in zip(rig, counts))
-        raise InputError(paths.videos, f"cameras have different frame counts ({detail})")
-    return sources, counts[0]
+        if same_length or summary is None:
+            raise InputError(paths.videos, f"cameras have different frame counts ({detail})")
+        summary.warn(f"{paths.videos}: cameras have different frame counts ({detail})")
+    return sources, max(counts)
 
 
 def check_video_rates(videos: list[Path], fps: float, summary) -> None:
@@ -110,9 +114,10 @@ def colour_lut(paths, summary):
     return build_lut(model)
 
 
-def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool = True) -> SessionInputs:
+def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool = True,
+                same_length: bool = True) -> SessionInputs:
     """Read a session's calibration, info, videos (unless ``videos`` is False: live
-    cameras), colour LUT and background models."""
+    cameras; ``same_length``: see :func:`open_videos`), colour LUT and background models."""
     from blobmocap.background import load_backgrounds  # noqa: PLC0415
     from blobmocap.calib.rig import load_rig  # noqa: PLC0415
     from blobmocap.io.session import read_session_info, session_paths  # noqa: PLC0415
@@ -123,7 +128,7 @@ def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool 
         raise InputError(paths.calibration, "calibration file not found")
     rig = load_rig(paths.calibration)
     info = read_session_info(paths.root)
-    sources, n_frames = open_videos(paths, rig) if videos else ([], 0)
+    sources, n_frames = open_videos(paths, rig, summary, same_length) if videos else ([], 0)
     if sources:
         check_video_rates(sources, info.fps, summary)
     lut = colour_lut(paths, summary)

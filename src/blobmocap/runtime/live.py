@@ -316,7 +316,8 @@ class LiveRunner:
         from blobmocap.io.inputs import load_inputs  # noqa: PLC0415
 
         cfg = self.cfg
-        self.inputs = load_inputs(self.root, self.summary, cfg.internal_width, videos=cfg.devices is None)
+        self.inputs = load_inputs(self.root, self.summary, cfg.internal_width, videos=cfg.devices is None,
+                                  same_length=False)
         rig = self.inputs.rig
         if cfg.devices is not None:
             missing = [n for n in cfg.devices if n not in rig.names]
@@ -427,9 +428,9 @@ class LiveRunner:
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
+            if stop["signal"] is not None:
+                self.summary.warn(f"stopped by {signal.Signals(stop['signal']).name}; every output closed")
             self._close()
-        if stop["signal"] is not None:
-            self.summary.warn(f"stopped by {signal.Signals(stop['signal']).name}; every output closed")
         return self.summary
 
     def _warm_head(self) -> None:
@@ -542,7 +543,9 @@ class LiveRunner:
         for f in sorted(pending):
             entry = pending[f]
             complete = self.active <= set(entry["views"])
-            late = now - entry["first"] > self.cfg.deadline_s
+            # lossless runs wait for every camera still running (a crashed worker's views
+            # come once it is restarted); live runs fuse a late view's frame without it
+            late = not self.cfg.lossless and now - entry["first"] > self.cfg.deadline_s
             if complete or late or not self.active:
                 out.append(f)
             elif self.cfg.lossless:
