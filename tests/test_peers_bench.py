@@ -1,20 +1,16 @@
-"""bench/peers.py: the peer comparisons' inputs, the aniposelib conversion of our rig, and
-both IK solvers reaching the goals (a few frames each; no timing is asserted)."""
+"""blobmocap.benchmarks.peers (bench/peers.py is a shim for it): the peer comparisons' inputs,
+the aniposelib conversion of our rig, and both IK solvers reaching the goals (a few frames
+each; no timing is asserted)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from blobmocap.benchmarks import peers
 from blobmocap.body.model import BodyDims, forward_kinematics, standing_dofs
-
-_spec = importlib.util.spec_from_file_location("peers", Path(__file__).resolve().parents[1] / "bench" / "peers.py")
-peers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(peers)
 
 try:
     import aniposelib  # noqa: F401

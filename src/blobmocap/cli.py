@@ -270,6 +270,31 @@ def _run_demo(args) -> int:
     return 0
 
 
+# -- bench -------------------------------------------------------------------------
+def _add_bench(sub) -> None:
+    from blobmocap.benchmarks.pipeline import add_arguments  # noqa: PLC0415 - argparse only, no heavy imports
+
+    p = sub.add_parser("bench", help="benchmarks that print figures (pipeline: throughput, latency, peers)",
+                       description="Benchmarks that print figures and optionally write them as JSON.")
+    bench = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
+    q = bench.add_parser(
+        "pipeline",
+        help="the live pipeline on synthetic 640x480 sessions: unpaced frame-sets/s, paced latency, peers",
+        description="Renders (once, then reuses) a synthetic session per camera count and runs the live "
+        "runner on it: unpaced throughput (frame-sets/s) and, paced at 30 fps, the capture-to-pose latency "
+        "p50/p95/max and the dropped frame-sets; then the 3-D fusion against aniposelib and the analytic IK "
+        "against scipy least_squares side by side. Prints the figures against the issue's targets.",
+    )
+    add_arguments(q)
+    q.set_defaults(run=_run_bench_pipeline)
+
+
+def _run_bench_pipeline(args) -> int:
+    from blobmocap.benchmarks.pipeline import run  # noqa: PLC0415
+
+    return run(args)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (and still exit code 2)."""
 
@@ -285,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_process(sub)
     _add_live(sub)
     _add_demo(sub)
+    _add_bench(sub)
     return parser
 
 
