@@ -163,6 +163,8 @@ def _add_process(sub) -> None:
     p.add_argument("session", type=Path, help="session folder")
     p.add_argument("--overlay", action="store_true", help="also write output/overlay/<cam>.png and .mp4 (crosses on the blobs)")
     p.add_argument("--max-frames", type=_positive_int, default=None, help="process only the first N frames (default: all)")
+    p.add_argument("--smooth", action="store_true",
+                   help="One-Euro filter on the pose, as live runs have it (default: off: the IK's own poses)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_process)
 
@@ -171,7 +173,8 @@ def _run_process(args) -> int:
     from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
 
     summary = process_session(
-        args.session, ProcessConfig(overlay=args.overlay, progress=not args.quiet, max_frames=args.max_frames)
+        args.session, ProcessConfig(overlay=args.overlay, progress=not args.quiet, max_frames=args.max_frames,
+                                    smooth=args.smooth)
     )
     rate = summary.frames / summary.seconds if summary.seconds > 0 else float("nan")
     print(f"processed {summary.frames} frames x {len(summary.cameras)} cameras in {summary.seconds:.1f} s "
