@@ -1,0 +1,70 @@
+"""``blobmocap bench pipeline`` (benchmarks/pipeline.py): one quick run on a small render
+(2 cameras, 1 s, no peers) writes the JSON the issue asks for with plausible figures, and
+reuses its render; the targets' verdicts. No timing is asserted beyond "more than zero"."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from blobmocap.benchmarks.pipeline import RENDER_MARK, TARGETS, Target, session_for
+from blobmocap.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+def test_bench_pipeline_writes_the_figures(tmp_path, capsys):
+    work, out = tmp_path / "work", tmp_path / "pipeline.json"
+    args = ["bench", "pipeline", "--cameras", "2", "--seconds", "1", "--frame-sets", "40", "--paced-seconds", "1",
+            "--no-peers", "--quiet", "--work", str(work), "--json", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "unpaced fps" in text and "track2d" in text and f"wrote {out}" in text
+
+    doc = json.loads(out.read_text())
+    assert doc["runner"] == "local" and doc["machine"]["cpu_count"] >= 1
+    for key in ("python", "numpy", "opencv"):
+        assert doc["machine"][key]
+    assert doc["targets"] and "peers" not in doc
+    (e,) = doc["results"]
+    for key in ("cameras", "runner", "source", "unpaced_fps", "latency_ms", "dropped"):
+        assert key in e
+    assert e["cameras"] == 2 and e["runner"] == "local" and e["source"] == "memory"
+    # 30 frames looped twice, cut at 40 (max_frames is checked between batches: a few more may pass)
+    assert e["unpaced_fps"] > 0 and 40 <= e["unpaced"]["frame_sets"] <= 60
+    assert set(e["latency_ms"]) == {"p50", "p95", "max"}
+    assert 0 < e["latency_ms"]["p50"] <= e["latency_ms"]["p95"] <= e["latency_ms"]["max"]
+    assert e["dropped"] >= 0 and e["paced"]["frame_sets"] + e["dropped"] <= 30
+    assert e["paced"]["frame_sets"] > 0
+    assert e["unpaced"]["stage_ms_median"]["track2d"] > 0 and e["unpaced"]["ceilings"]["head_ms"] > 0
+    assert e["targets"] == []  # the issue's targets are for 4 and 16 cameras
+
+    # the render is reused while its settings match
+    root = work / "walk_2cam_1s_seed0"
+    assert (root / RENDER_MARK).is_file() and e["session"] == str(root)
+    stamp = (root / RENDER_MARK).stat().st_mtime_ns
+    assert session_for(work, 2, 1.0, 0) == (root, 0.0)
+    assert (root / RENDER_MARK).stat().st_mtime_ns == stamp
+
+
+def test_bad_arguments_exit_2(capsys):
+    for bad in (["--runner", "ray"], ["--cameras", "0"], ["--source", "png"], ["--paced-seconds", "0"]):
+        with pytest.raises(SystemExit) as exc:
+            main(["bench", "pipeline", *bad])
+        assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_targets_verdicts():
+    t = Target("unpaced_fps", ">=", 500.0, 4, "memory")
+    assert t.applies({"cameras": 4, "source": "memory"}) and not t.applies({"cameras": 4, "source": "mp4"})
+    assert t.verdict(600.0)["met"] and t.verdict(600.0)["off_by"] == 0.0
+    v = t.verdict(400.0)
+    assert not v["met"] and v["off_by"] == pytest.approx(0.2)
+    lat = Target("latency_p95_ms", "<=", 10.0, 4)
+    assert lat.applies({"cameras": 4, "source": "mp4"}) and lat.verdict(8.0)["met"]
+    assert not lat.verdict(None)["met"]
+    assert {(t.metric, t.cameras, t.source) for t in TARGETS} == {
+        ("unpaced_fps", 4, "memory"), ("unpaced_fps", 4, "mp4"), ("latency_p95_ms", 4, None),
+        ("unpaced_fps", 16, "memory")}
