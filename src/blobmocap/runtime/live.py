@@ -508,14 +508,20 @@ class LiveRunner:
                 self.summary.warn(f"{name}: camera {'back' if connected else 'lost'} at frame {frame}"
                                   + ("" if connected else "; retrying, the other cameras go on"))
             self.stats.add_stage("track2d", ms)
+            # views are matched by capture time: the frame-set is the capture's slot of
+            # the session's frame period since the common start (a file's frame f is slot
+            # f; independent live cameras land in the slot of their grab time)
+            frame = round((t_us - self.shared.t0_us.value) * self.fps / 1e6)
             if frame <= done:
                 self.stats.stale_views += 1
                 return
             # latency from the capture: the frame's capture time (a paced file, a device),
             # or when the worker read it (unpaced files run ahead of their nominal times)
             entry = pending.setdefault(frame, {"t_us": t_us, "first": time.monotonic(), "views": {},
-                                               "captured_us": min(t_us, read_us)})
-            entry["captured_us"] = min(entry["captured_us"], t_us, read_us)
+                                               "captured_us": {}})
+            entry["captured_us"][c] = min(t_us, read_us)
+            if c in entry["views"]:
+                self.stats.stale_views += 1  # a camera faster than the session's rate: latest wins
             entry["views"][c] = tracked
         elif kind == "end":
             _, c, reason = msg
@@ -574,7 +580,7 @@ class LiveRunner:
         if self.writers is not None:
             self.writers[0].add(per)
             self.writers[1].write(frame, out.pose)
-        latency_ms = (monotonic_us() - entry["captured_us"]) / 1000.0
+        latency_ms = (monotonic_us() - min(entry["captured_us"].values())) / 1000.0
         if self.publisher is not None:
             self.publisher.send(out, latency_ms)
         self.stats.latency_ms.append(latency_ms)

@@ -9,8 +9,8 @@ blobs3d.csv records per blob the number of rays used (``<blob>_views``) and whic
 cameras gave them (``<blob>_viewmask``: bit c set for camera c of calibration.toml).
 
 Offline runs take two passes: perception (tracking, association, fusion, blob rules)
-over every frame, writing blobs2d / blobs3d / cuffs3d, and on every ``SLICE_EVERY``-th
-frame the shirt's width at shoulder level in each view (stages/shoulder_slice.py,
+over every frame, writing blobs2d / blobs3d / cuffs3d, and every ``SLICE_EVERY_S`` seconds
+the shirt's width at shoulder level in each view (stages/shoulder_slice.py,
 slices.csv) and the trunk's axis from the shirt's silhouette (stages/trunk_axis.py,
 trunk_axis.csv); then the IK, with the subject's proportions measured from the whole
 session (``PoseStage.calibrate``, the shoulders' breadth from those widths, the head's
@@ -43,11 +43,12 @@ from blobmocap.io.summary import RunSummary
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
 from blobmocap.types import Perceived  # noqa: F401  (re-exported)
 
-__all__ = ["SLICE_EVERY", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs", "process_session",
+__all__ = ["SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs", "process_session",
            "draw_overlay"]
 
-#: Shoulder-level slices (stages/shoulder_slice.py) are measured on every this-many-th frame.
-SLICE_EVERY = 3
+#: Shoulder-level slices (stages/shoulder_slice.py) and the trunk's axis are measured this
+#: often, s (every 3rd frame at 30 fps).
+SLICE_EVERY_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     kept_rects, kept_slices, kept_axes = [], [], []
     no_slice, no_axis = np.full((len(rig), 4), np.nan), np.full(3, np.nan)
     cams = list(rig)
+    slice_every = max(1, round(SLICE_EVERY_S * fps))
     try:
         # Pass 1: perception. Every frame's 2-D and 3-D blobs are written as they come.
         iters = [iter_frames(p) for p in sources]
@@ -132,10 +134,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 perception.relabel(pair, f - n, f)
             # the shirt's width at shoulder level, for the shoulders' breadth, and the
             # trunk's axis from the shirt's silhouette, which tells the head's own lean
-            # from the trunk's (every SLICE_EVERY-th frame is plenty for statistics over
+            # from the trunk's (every SLICE_EVERY_S is plenty for statistics over
             # the session)
             sl, ax = no_slice, no_axis
-            if f % SLICE_EVERY == 0:
+            if f % slice_every == 0:
                 sl = shoulder_slice(images, cams, lut, b3.xyz[BLOB_INDEX["head"]], b3.xyz[BLOB_INDEX["torso"]], height)
                 for c, row in zip(cams, sl):
                     if np.isfinite(row[2]):
