@@ -106,6 +106,8 @@ class LiveStats:
     late_views: int = 0
     stale_views: int = 0
     worker_restarts: int = 0
+    #: per camera, frames its paced source skipped to keep up (latest wins at the capture)
+    source_dropped: dict = field(default_factory=dict)
     #: capture -> pose (published) latency of every frame-set, ms
     latency_ms: list = field(default_factory=list)
     #: per node, ms of every call (camera nodes summed over the cameras of a frame-set)
@@ -127,6 +129,7 @@ class LiveStats:
 
     def as_dict(self) -> dict:
         return {"frame_sets": self.frame_sets, "fps": round(self.fps(), 2), "dropped": self.dropped,
+                "capture_dropped": int(sum(self.source_dropped.values())),
                 "late_views": self.late_views, "stale_views": self.stale_views,
                 "worker_restarts": self.worker_restarts,
                 "latency_ms": {k: (None if v is None else round(v, 3)) for k, v in self.latency().items()},
@@ -272,7 +275,7 @@ def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings,
                 tracked = nodes[c].process(ViewFrame(got.frame, got.t_us, c, image, prior))
                 ms = 1000 * (time.perf_counter() - t0)
                 conn.send(("view", c, got.frame, got.t_us, tracked, ms, getattr(sources[c], "connected", True),
-                           read_us))
+                           read_us, getattr(sources[c], "dropped", 0)))
     except (BrokenPipeError, EOFError):
         pass
     finally:
@@ -500,7 +503,8 @@ class LiveRunner:
     def _handle(self, msg, pending: dict, done: int) -> None:
         kind = msg[0]
         if kind == "view":
-            _, c, frame, t_us, tracked, ms, connected, read_us = msg
+            _, c, frame, t_us, tracked, ms, connected, read_us, skipped = msg
+            self.stats.source_dropped[c] = skipped
             self.last_frame[c] = max(self.last_frame[c], frame)
             if connected != self.connected[c]:
                 self.connected[c] = connected
@@ -630,7 +634,7 @@ class LiveRunner:
         p50 = "-" if lat["p50"] is None else f"{lat['p50']:.1f}"
         p95 = "-" if lat["p95"] is None else f"{lat['p95']:.1f}"
         line = (f"{st.frame_sets} frame-sets {st.fps():.1f} fps | ms {stages} | latency p50 {p50} p95 {p95} ms | "
-                f"dropped {st.dropped} late views {st.late_views}")
+                f"dropped {st.dropped} (capture {sum(st.source_dropped.values())}) late views {st.late_views}")
         if st.worker_restarts:
             line += f" | restarts {st.worker_restarts}"
         if self._tty:
