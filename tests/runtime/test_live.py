@@ -202,3 +202,18 @@ def test_sigterm_closes_every_output(session, tmp_path):
     assert info["frames"] == len(lines) - 1
     assert (root / "output" / "motion.c3d").stat().st_size > 0
     assert (root / "output" / "motion.bvh").read_text().count("\n") > 10
+
+
+def test_a_live_camera_that_fails_is_warned_about_and_the_others_go_on(session, tmp_path):
+    """Live devices through OpenCV: camera 0 an image sequence (OpenCV reads it as a
+    device), camera 1 a device index that does not exist: one warning, the run goes on."""
+    root = _copy(session, tmp_path / "s")
+    names = sorted(p.name for p in (root / "videos").iterdir())
+    devices = {names[0]: str(root / "videos" / names[0] / "%06d.png"), names[1]: 99}
+    runner = LiveRunner(root, LiveConfig(devices=devices, smooth=True, publish=None, status=False, max_frames=15))
+    summary = runner.run()
+    assert runner.stats.frame_sets == 15
+    lost = [w for w in summary.warnings if "camera lost" in w]
+    assert len(lost) == 1 and names[1] in lost[0]
+    _, b2 = read_csv(root / "output" / "blobs2d.csv")
+    assert len(b2) >= 15
