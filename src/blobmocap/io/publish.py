@@ -6,6 +6,8 @@ and a UTF-8 JSON object::
 
     {"frame": 42, "t_us": 1234567890,           capture time, µs (the live clock)
      "latency_ms": 4.1,                          capture -> publish
+     "tracked": true,                            false until a blob was fused (the joints
+                                                 are then the model's neutral pose)
      "joints": {"head": [x, y, z], ...},         m, world, z up (conventions.JOINTS)
      "blobs3d": {"torso": [x, y, z], ...},       m, world (null where never seen)
      "blobs2d": {"cam_0": {"torso": [u, v], ...}, ...},   px per view (null = not found)
@@ -52,6 +54,7 @@ def pose_message(pose_frame, camera_names, latency_ms: float | None = None) -> d
         "frame": int(pose_frame.frame),
         "t_us": int(pose_frame.t_us),
         "latency_ms": None if latency_ms is None else round(float(latency_ms), 3),
+        "tracked": bool(np.isfinite(per.blobs3d.xyz).all(axis=1).any()),
         "joints": {j: _xyz(pose_frame.pose.joints[i]) for i, j in enumerate(JOINTS)},
         "blobs3d": {b: _xyz(per.blobs3d.xyz[i]) for i, b in enumerate(BLOBS)},
         "blobs2d": blobs2d,

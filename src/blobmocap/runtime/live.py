@@ -110,7 +110,7 @@ class LiveStats:
     source_dropped: dict = field(default_factory=dict)
     #: capture -> pose (published) latency of every frame-set, ms
     latency_ms: list = field(default_factory=list)
-    #: per node, ms of every call (camera nodes summed over the cameras of a frame-set)
+    #: per node, ms of every call (track2d: per view)
     stage_ms: dict = field(default_factory=dict)
     seconds: float = 0.0
     started: float = 0.0
@@ -224,8 +224,9 @@ def _make_source(inputs, cfg: LiveConfig, c: int, start_frame: int):
 
 def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings, shared: _Shared, conn) -> None:
     """One worker process: the camera chains of ``plan.cameras``, until its sources end or
-    the run stops. Messages to the head: ("ready", wid), ("view", c, frame, t_us, tracked,
-    track_ms), ("gap", c, frame) for a frame it skipped, ("end", c, reason), ("warn", text)."""
+    the run stops. Messages to the head: ("ready", wid); ("view", c, frame, t_us, tracked,
+    track_ms, connected, read_us, skipped) per frame and camera; ("end", c, reason) when a
+    camera's input ends; ("warn", text)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the head handles Ctrl-C and stops us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     os.environ.setdefault("OMP_NUM_THREADS", "1")

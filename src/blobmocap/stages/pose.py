@@ -394,7 +394,7 @@ class PoseConfig:
 #: ``lean_window_s`` 1 (30 frames each side) with ``lean_deadband_rad`` 0.14 (8 degrees),
 #: the values set before measuring: CMU 131_02's head thrust (the four clips 4.26 -> 3.98
 #: cm at seed 0); deadbands of 0.2 and 0.25 give 4.01 and 4.05 there, the held-out sets
-#: within 0.03 cm either way (README, "The head's lean changing during a session").
+#: within 0.03 cm either way (docs/accuracy-notes.md, "The head's lean changing during a session").
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
