@@ -168,3 +168,28 @@ class PoseFrame:
     perceived: Perceived
     pose: Pose
     flags: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class BallState:
+    """The virtual ball of the scene (METHOD.md §6.2), after one frame's step.
+
+    xyz : (3,) float64 m world, its centre; vel : (3,) float64 m/s; radius_m : m;
+    hit : the body part that touched it on this frame ("right_foot", "left_hand", ...),
+    or None.
+    """
+
+    xyz: np.ndarray
+    vel: np.ndarray
+    radius_m: float
+    hit: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class SceneFrame:
+    """The scene stage's packet: the pose and the ball at one frame (the RRM's input)."""
+
+    frame: int
+    t_us: int
+    pose_frame: PoseFrame
+    ball: BallState
