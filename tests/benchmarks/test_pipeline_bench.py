@@ -39,6 +39,10 @@ def test_bench_pipeline_writes_the_figures(tmp_path, capsys):
     assert e["paced"]["frame_sets"] > 0
     assert e["unpaced"]["stage_ms_median"]["track2d"] > 0 and e["unpaced"]["ceilings"]["head_ms"] > 0
     assert e["targets"] == []  # the targets are for 4 and 16 cameras
+    cpu = e["unpaced"]["cpu"]  # None off Linux
+    if cpu is not None:
+        assert cpu["frame_sets"] > 0 and cpu["head_ms_per_frame_set"] > 0 and cpu["workers_ms_per_frame_set"] > 0
+        assert 0.0 <= cpu["machine_idle_fraction"] <= 1.0 and cpu["cpu_bound_fps"] > 0
 
     # the render is reused while its settings match
     root = work / "walk_2cam_1s_seed0"

@@ -42,6 +42,14 @@ nodes per frame-set; ``head`` is their sum, and the ceilings those imply are pri
 beside the measured rate (the head alone: 1000 / head ms; the workers: 1000 / (track2d ms x
 cameras / workers); neither counts decode, the copy into the rings or the pipes).
 
+**CPU accounting** (:class:`CpuProbe`, Linux): on a shared machine the rates above say as
+much about the neighbours as about us, so each measurement also records the CPU time the
+head and the workers spent per frame-set in its steady part (from the 5th pose on), the
+share of a core the head got, and the machine's idle, steal (a VM's host) and other
+processes' share meanwhile; ``cpu_bound_fps`` is what those CPU costs alone would allow on
+free cores (the head serial, the total spread over the CPUs): an estimate, printed as
+one, beside the measured rate.
+
 ``--json FILE`` writes everything: per (cameras, source) an entry with ``cameras``,
 ``runner``, ``source``, ``unpaced_fps``, ``latency_ms`` {p50, p95, max}, ``dropped`` and the
 details, the peers' dicts, the ratios, the machine (CPUs, load average, versions) and the
@@ -215,6 +223,97 @@ def session_frames(root: Path) -> int:
 
 
 # --------------------------------------------------------------------------- measuring
+class CpuProbe:
+    """CPU time spent by the head (this process) and by the camera workers (its children),
+    and the machine's idle and steal time, between the ``skip``-th pose of a run and its
+    last one sampled (every ``every`` poses): what a frame-set costs, whatever else the
+    machine runs. Linux (/proc); on other systems it measures nothing. Pass it as the
+    runner's ``on_pose``."""
+
+    def __init__(self, skip: int = 5, every: int = 8) -> None:
+        self.skip, self.every = skip, every
+        self.count = 0
+        self.first = self.last = None
+        self._tck = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+    def _children(self) -> dict[int, float]:
+        import multiprocessing as mp  # noqa: PLC0415
+
+        out = {}
+        for proc in mp.active_children():
+            try:
+                with open(f"/proc/{proc.pid}/stat") as fh:
+                    f = fh.read().rsplit(")", 1)[1].split()
+                out[proc.pid] = (int(f[11]) + int(f[12])) / self._tck  # utime + stime
+            except (OSError, IndexError, ValueError):
+                pass
+        return out
+
+    def _machine(self) -> tuple[float, float, float] | None:
+        try:
+            with open("/proc/stat") as fh:
+                v = [int(x) for x in fh.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        # user nice system idle iowait irq softirq steal ...: idle + iowait, steal, all
+        return (v[3] + v[4]) / self._tck, (v[7] if len(v) > 7 else 0) / self._tck, sum(v[:8]) / self._tck
+
+    def _snap(self) -> tuple:
+        return (self.count, time.perf_counter(), time.process_time(), self._children(), self._machine())
+
+    def __call__(self, _pose_frame=None, _latency_ms=None) -> None:
+        self.count += 1
+        if self.count == self.skip:
+            self.first = self._snap()
+        elif self.count > self.skip and self.count % self.every == 0:
+            self.last = self._snap()
+
+    def totals(self) -> dict | None:
+        """frame_sets, seconds, head_cpu_s, workers_cpu_s, idle_s, steal_s, machine_s of the
+        window (None when it is too short or nothing could be read)."""
+        if self.first is None or self.last is None or not self.first[3]:
+            return None
+        (n0, w0, h0, c0, m0), (n1, w1, h1, c1, m1) = self.first, self.last
+        common = [pid for pid in c1 if pid in c0]
+        out = {"frame_sets": n1 - n0, "seconds": w1 - w0, "head_cpu_s": h1 - h0,
+               "workers_cpu_s": sum(c1[pid] - c0[pid] for pid in common), "workers": len(common)}
+        if m0 is not None and m1 is not None:
+            out.update(idle_s=m1[0] - m0[0], steal_s=m1[1] - m0[1], machine_s=m1[2] - m0[2])
+        return out
+
+
+def cpu_report(totals: list[dict]) -> dict | None:
+    """The pooled :meth:`CpuProbe.totals` of a measurement's runs: CPU ms per frame-set
+    (head, all workers), the fraction of a core each side used, and the machine's idle and
+    steal fractions (of all its CPUs) meanwhile; ``cpu_bound_fps``: the rate the CPU costs
+    alone would allow on ``cpus`` free cores (the head's share serial, the rest in
+    parallel): an estimate for a machine that runs nothing else, not a measurement."""
+    totals = [t for t in totals if t and t["frame_sets"] > 0 and t["seconds"] > 0]
+    if not totals:
+        return None
+    n = sum(t["frame_sets"] for t in totals)
+    sec = sum(t["seconds"] for t in totals)
+    head, workers = sum(t["head_cpu_s"] for t in totals), sum(t["workers_cpu_s"] for t in totals)
+    head_ms, workers_ms = 1000.0 * head / n, 1000.0 * workers / n
+    cpus = os.cpu_count() or 1
+    out = {"frame_sets": n, "seconds": round(sec, 3),
+           "head_ms_per_frame_set": round(head_ms, 3), "workers_ms_per_frame_set": round(workers_ms, 3),
+           "head_core_fraction": round(head / sec, 3), "workers_core_fraction": round(workers / sec, 3),
+           "cpu_bound_fps": round(min(1000.0 / head_ms if head_ms > 0 else math.inf,
+                                      1000.0 * cpus / (head_ms + workers_ms)), 1) if head_ms + workers_ms > 0 else None}
+    if all("machine_s" in t for t in totals):
+        ms = sum(t["machine_s"] for t in totals)
+        if ms > 0:
+            out["machine_idle_fraction"] = round(sum(t["idle_s"] for t in totals) / ms, 3)
+            out["machine_steal_fraction"] = round(sum(t["steal_s"] for t in totals) / ms, 3)
+            # the rest of the machine's busy time: other processes
+            ours = (head + workers) / ms
+            out["others_fraction"] = round(max(0.0, 1.0 - out["machine_idle_fraction"]
+                                               - out["machine_steal_fraction"] - ours), 3)
+            out["ours_fraction"] = round(ours, 3)
+    return out
+
+
 class _Merged:
     """LiveStats of several runs of the same setting, pooled."""
 
@@ -230,9 +329,12 @@ class _Merged:
         self.latency_ms: list[float] = []
         self.stage_ms: dict[str, list[float]] = {}
         self.warnings: list[str] = []
+        self.cpu: list[dict] = []
 
-    def add(self, summary, stats, wall_s: float) -> None:
+    def add(self, summary, stats, wall_s: float, cpu: dict | None = None) -> None:
         self.runs += 1
+        if cpu is not None:
+            self.cpu.append(cpu)
         self.frame_sets += stats.frame_sets
         self.seconds += stats.seconds
         self.wall_s += wall_s
@@ -289,9 +391,10 @@ def measure(root: Path, source: str, frame_sets: int, *, paced: bool, workers: i
         plan = [(1, None)] * (runs - 1) + [(1, frame_sets - (runs - 1) * n)]
     for loops, max_frames in plan:
         cfg = _live_config(source, paced=paced, loops=loops, max_frames=max_frames, workers=workers)
+        probe = CpuProbe()
         t0 = time.perf_counter()
-        summary, stats = run_live(root, cfg)
-        merged.add(summary, stats, time.perf_counter() - t0)
+        summary, stats = run_live(root, cfg, on_pose=probe)
+        merged.add(summary, stats, time.perf_counter() - t0, probe.totals())
     return merged
 
 
@@ -337,6 +440,7 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
             "latency_ms": un.latency(),
             "stage_ms_median": un_stages,
             "ceilings": _ceilings(un_stages, cameras, workers),
+            "cpu": cpu_report(un.cpu),
         },
         "paced": {
             "fps": fps, "frame_sets": pa.frame_sets, "seconds": round(pa.seconds, 3), "runs": pa.runs,
@@ -344,6 +448,7 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
             "dropped_fraction": round(pa.dropped / max(1, pa.dropped + pa.frame_sets), 4),
             "late_views": pa.late_views, "stale_views": pa.stale_views, "worker_restarts": pa.worker_restarts,
             "setup_s": round(pa.wall_s - pa.seconds, 2), "stage_ms_median": pa_stages,
+            "cpu": cpu_report(pa.cpu),
         },
         "warnings": un.warnings + [w for w in pa.warnings if w not in un.warnings],
     }
@@ -440,6 +545,23 @@ def format_report(doc: dict) -> str:
                           ("workers-bound fps", "workers_bound_fps", 0)):
         rows.append(f"  {label:<22}" + "".join(f"{_f(e['unpaced']['ceilings'][key], d):>12}" for e in doc["results"]))
     rows.append(f"  {'measured fps':<22}" + "".join(f"{e['unpaced_fps']:>12.0f}" for e in doc["results"]))
+    def cpu_row(label, key, scale=1.0, digits=2):
+        vals = []
+        for e in doc["results"]:
+            c = e["unpaced"].get("cpu") or {}
+            v = c.get(key)
+            vals.append(_f(None if v is None else scale * v, digits))
+        rows.append(f"  {label:<22}" + "".join(f"{v:>12}" for v in vals))
+
+    rows.append("  CPU, measured (whatever else the machine runs):")
+    cpu_row("head CPU ms/frame-set", "head_ms_per_frame_set")
+    cpu_row("workers CPU ms/f-set", "workers_ms_per_frame_set")
+    cpu_row("head: % of a core", "head_core_fraction", 100.0, 0)
+    cpu_row("machine: ours %", "ours_fraction", 100.0, 0)
+    cpu_row("machine: others %", "others_fraction", 100.0, 0)
+    cpu_row("machine: idle %", "machine_idle_fraction", 100.0, 0)
+    cpu_row("machine: steal %", "machine_steal_fraction", 100.0, 0)
+    cpu_row("CPU-bound fps (est.)", "cpu_bound_fps", 1.0, 0)
     rows.append(f"  {'set-up s (excluded)':<22}" + "".join(f"{e['unpaced']['setup_s'] / e['unpaced']['runs']:>12.1f}"
                                                       for e in doc["results"]))
     verdicts = [v for e in doc["results"] for v in e["targets"]]
