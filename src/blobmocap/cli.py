@@ -209,6 +209,9 @@ def _add_live(sub) -> None:
     p.add_argument("--no-smooth", action="store_true", help="no One-Euro filter on the pose (default: filtered)")
     p.add_argument("--publish", default="tcp://127.0.0.1:5557",
                    help="ZeroMQ address the poses are published on; 'none' for none (default: tcp://127.0.0.1:5557)")
+    p.add_argument("--vmc", default=None, metavar="HOST:PORT",
+                   help="also stream the pose as the VMC protocol over OSC/UDP to HOST:PORT (VSeeFace, Unity "
+                        "EVMC4U, ...; their usual port is 39539) (default: off)")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="processes for the cameras (default: one per CPU, at most one per camera)")
     p.add_argument("--deadline", type=_positive_float, default=0.030,
@@ -232,8 +235,13 @@ def _run_live(args) -> int:
             raise InputError(paths.calibration, "calibration file not found")
         devices = parse_camera_args(args.camera, load_rig(paths.calibration).names)
     publish = None if args.publish.lower() == "none" else args.publish
+    vmc = None
+    if args.vmc:
+        from blobmocap.io.vmc import parse_host_port  # noqa: PLC0415
+
+        vmc = parse_host_port(args.vmc)
     cfg = LiveConfig(devices=devices, realtime=not args.unpaced, lossless=args.unpaced, smooth=not args.no_smooth,
-                     publish=publish, workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
+                     publish=publish, vmc=vmc, workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
                      status=not args.quiet)
     if (args.session / "calibration.toml").exists():
         _writable_dir(args.session / "output")

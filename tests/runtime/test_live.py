@@ -217,3 +217,27 @@ def test_a_live_camera_that_fails_is_warned_about_and_the_others_go_on(session, 
     assert len(lost) == 1 and names[1] in lost[0]
     _, b2 = read_csv(root / "output" / "blobs2d.csv")
     assert len(b2) >= 15
+
+
+def test_live_streams_the_pose_over_vmc(session, tmp_path):
+    """--vmc: every frame's bones reach an OSC receiver on loopback."""
+    from pythonosc.dispatcher import Dispatcher
+    from pythonosc.osc_server import ThreadingOSCUDPServer
+
+    root = _copy(session, tmp_path / "s")
+    bones: list[tuple] = []
+    disp = Dispatcher()
+    disp.map("/VMC/Ext/Bone/Pos", lambda addr, *args: bones.append(args))
+    server = ThreadingOSCUDPServer(("127.0.0.1", 0), disp)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        runner = LiveRunner(root, _lossless(max_ahead=3, vmc=("127.0.0.1", server.server_address[1]), max_frames=20))
+        runner.run()
+        time.sleep(0.3)
+    finally:
+        server.shutdown()
+    names = {b[0] for b in bones}
+    assert {"Hips", "LeftUpperLeg", "RightLowerArm", "Head"} <= names
+    assert all(len(b) == 8 and isinstance(b[0], str) for b in bones)
+    assert len(bones) >= 10 * len(names)  # most frames arrived (UDP on loopback)

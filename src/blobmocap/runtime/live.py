@@ -89,6 +89,8 @@ class LiveConfig:
     loops: int = 1
     smooth: bool = True
     publish: str | None = "tcp://127.0.0.1:5557"
+    #: (host, port) the pose is streamed to as the VMC protocol over OSC (io/vmc.py), or None
+    vmc: tuple | None = None
     outputs: bool = True
     status: bool = True
     max_frames: int | None = None
@@ -362,6 +364,11 @@ class LiveRunner:
             from blobmocap.io.publish import PosePublisher  # noqa: PLC0415
 
             self.publisher = PosePublisher(cfg.publish, list(rig.names))
+        self.vmc = None
+        if cfg.vmc is not None:
+            from blobmocap.io.vmc import VmcSender  # noqa: PLC0415
+
+            self.vmc = VmcSender(cfg.vmc[0], cfg.vmc[1], self.head.pose.stage.dims)
 
     def _timed_head(self) -> None:
         """Each head node's ``process`` timed into the stats (per-stage ms)."""
@@ -588,6 +595,8 @@ class LiveRunner:
         latency_ms = (monotonic_us() - min(entry["captured_us"].values())) / 1000.0
         if self.publisher is not None:
             self.publisher.send(out, latency_ms)
+        if self.vmc is not None:
+            self.vmc.send(out.pose, frame / self.fps)
         self.stats.latency_ms.append(latency_ms)
         self.stats.frame_sets += 1
         self.summary.frames = self.stats.frame_sets
@@ -661,6 +670,10 @@ class LiveRunner:
             pose_w.close(dims=self.head.pose.stage.dims)
         if self.publisher is not None:
             self.publisher.close()
+        if self.vmc is not None:
+            self.vmc.close()
+            if self.vmc.errors:
+                self.summary.warn(f"VMC: {self.vmc.errors} frame(s) could not be sent ({self.vmc.last_error})")
         self.head.close()
         self.shared.close()
         self.summary.live = {**self.stats.as_dict(), "cameras": len(self.cams), "workers": len(self.groups),
