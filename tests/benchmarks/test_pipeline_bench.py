@@ -72,3 +72,17 @@ def test_targets_verdicts():
     assert {(t.metric, t.cameras, t.source) for t in TARGETS} == {
         ("unpaced_fps", 4, "memory"), ("unpaced_fps", 4, "mp4"), ("latency_p95_ms", 4, None),
         ("unpaced_fps", 16, "memory")}
+
+
+def test_a_setting_that_fails_is_reported_not_fatal():
+    import argparse
+
+    from blobmocap.benchmarks.pipeline import failed_entry, format_report
+
+    e = failed_entry(16, "memory", argparse.Namespace(runner="local"), ValueError("too many cameras\nmore"))
+    assert e["error"] == "ValueError: too many cameras" and e["unpaced_fps"] is None and e["dropped"] is None
+    assert [v["met"] for v in e["targets"]] == [False]  # 16 cameras >= 60 frame-sets/s, no figure
+    doc = {"runner": "local", "machine": {"cpu_count": 2}, "results": [e]}
+    text = format_report(doc)
+    assert "FAILED: ValueError: too many cameras" in text and "NOT met (no figure)" in text
+    json.dumps(e, allow_nan=False)

@@ -457,6 +457,16 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
     return entry
 
 
+def failed_entry(cameras: int, source: str, args, exc: BaseException) -> dict:
+    """The entry of a setting the runner could not run: no figures, the error, and its
+    targets NOT met."""
+    entry = {"cameras": int(cameras), "runner": args.runner, "source": source, "unpaced_fps": None,
+             "latency_ms": {"p50": None, "p95": None, "max": None}, "dropped": None,
+             "error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
+    entry["targets"] = [t.verdict(None) for t in TARGETS if t.applies(entry)]
+    return entry
+
+
 def machine_info() -> dict:
     import cv2  # noqa: PLC0415
     import numpy as np  # noqa: PLC0415
@@ -519,6 +529,19 @@ def _verdict_text(v: dict) -> str:
     return f"NOT met ({100 * v['off_by']:.0f} % off)"
 
 
+#: The CPU rows of the report: label, key of cpu_report's dict, scale, digits.
+_CPU_ROWS = (
+    ("head CPU ms/frame-set", "head_ms_per_frame_set", 1.0, 2),
+    ("workers CPU ms/f-set", "workers_ms_per_frame_set", 1.0, 2),
+    ("head: % of a core", "head_core_fraction", 100.0, 0),
+    ("machine: ours %", "ours_fraction", 100.0, 0),
+    ("machine: others %", "others_fraction", 100.0, 0),
+    ("machine: idle %", "machine_idle_fraction", 100.0, 0),
+    ("machine: steal %", "machine_steal_fraction", 100.0, 0),
+    ("CPU-bound fps (est.)", "cpu_bound_fps", 1.0, 0),
+)
+
+
 def format_report(doc: dict) -> str:
     m = doc["machine"]
     rows = [f"blobmocap bench pipeline: runner {doc['runner']}, {m['cpu_count']} CPUs"
@@ -526,44 +549,36 @@ def format_report(doc: dict) -> str:
             + f", load {m.get('loadavg_at_start', '?')} at start; synthetic 640x480, 30 fps walk", ""]
     rows.append(f"{'cameras':>7} {'source':<7} {'workers':>7} {'unpaced fps':>11}   {'paced 30 fps: p50':>17} "
                 f"{'p95':>6} {'max ms':>7} {'dropped':>9} {'late views':>10}")
+    ran = [e for e in doc["results"] if "error" not in e]
     for e in doc["results"]:
+        if "error" in e:
+            rows.append(f"{e['cameras']:>7} {e['source']:<7} FAILED: {e['error']}")
+            continue
         lat, pa = e["latency_ms"], e["paced"]
         rows.append(f"{e['cameras']:>7} {e['source']:<7} {e['workers']:>7} {e['unpaced_fps']:>11.1f}   "
                     f"{_f(lat['p50'], 2):>17} {_f(lat['p95'], 2):>6} {_f(lat['max'], 2):>7} "
                     f"{str(e['dropped']) + '/' + str(pa['frame_sets'] + pa['dropped']):>9} {pa['late_views']:>10}")
-    rows += ["", "per-stage ms, median of the unpaced run (track2d per camera and frame, in the workers; the head's "
-             "nodes per frame-set)"]
-    stages = []
-    for e in doc["results"]:
-        stages += [k for k in e["unpaced"]["stage_ms_median"] if k not in stages]
-    cols = [f"{e['cameras']}/{e['source']}" for e in doc["results"]]
-    rows.append(f"  {'stage':<22}" + "".join(f"{c:>12}" for c in cols))
-    for k in stages:
-        rows.append(f"  {k:<22}" + "".join(f"{_f(e['unpaced']['stage_ms_median'].get(k), 3):>12}"
-                                           for e in doc["results"]))
-    for label, key, d in (("head (sum)", "head_ms", 3), ("head-bound fps", "head_bound_fps", 0),
-                          ("workers-bound fps", "workers_bound_fps", 0)):
-        rows.append(f"  {label:<22}" + "".join(f"{_f(e['unpaced']['ceilings'][key], d):>12}" for e in doc["results"]))
-    rows.append(f"  {'measured fps':<22}" + "".join(f"{e['unpaced_fps']:>12.0f}" for e in doc["results"]))
-    def cpu_row(label, key, scale=1.0, digits=2):
-        vals = []
-        for e in doc["results"]:
-            c = e["unpaced"].get("cpu") or {}
-            v = c.get(key)
-            vals.append(_f(None if v is None else scale * v, digits))
-        rows.append(f"  {label:<22}" + "".join(f"{v:>12}" for v in vals))
-
-    rows.append("  CPU, measured (whatever else the machine runs):")
-    cpu_row("head CPU ms/frame-set", "head_ms_per_frame_set")
-    cpu_row("workers CPU ms/f-set", "workers_ms_per_frame_set")
-    cpu_row("head: % of a core", "head_core_fraction", 100.0, 0)
-    cpu_row("machine: ours %", "ours_fraction", 100.0, 0)
-    cpu_row("machine: others %", "others_fraction", 100.0, 0)
-    cpu_row("machine: idle %", "machine_idle_fraction", 100.0, 0)
-    cpu_row("machine: steal %", "machine_steal_fraction", 100.0, 0)
-    cpu_row("CPU-bound fps (est.)", "cpu_bound_fps", 1.0, 0)
-    rows.append(f"  {'set-up s (excluded)':<22}" + "".join(f"{e['unpaced']['setup_s'] / e['unpaced']['runs']:>12.1f}"
-                                                      for e in doc["results"]))
+    if ran:
+        rows += ["", "per-stage ms, median of the unpaced run (track2d per camera and frame, in the workers; the head's "
+                 "nodes per frame-set)"]
+        stages = []
+        for e in ran:
+            stages += [k for k in e["unpaced"]["stage_ms_median"] if k not in stages]
+        cols = [f"{e['cameras']}/{e['source']}" for e in ran]
+        rows.append(f"  {'stage':<22}" + "".join(f"{c:>12}" for c in cols))
+        for k in stages:
+            rows.append(f"  {k:<22}" + "".join(f"{_f(e['unpaced']['stage_ms_median'].get(k), 3):>12}"
+                                               for e in ran))
+        for label, key, d in (("head (sum)", "head_ms", 3), ("head-bound fps", "head_bound_fps", 0),
+                              ("workers-bound fps", "workers_bound_fps", 0)):
+            rows.append(f"  {label:<22}" + "".join(f"{_f(e['unpaced']['ceilings'][key], d):>12}" for e in ran))
+        rows.append(f"  {'measured fps':<22}" + "".join(f"{e['unpaced_fps']:>12.0f}" for e in ran))
+        rows.append("  CPU, measured (whatever else the machine runs):")
+        for label, key, scale, digits in _CPU_ROWS:
+            vals = [(e["unpaced"].get("cpu") or {}).get(key) for e in ran]
+            rows.append(f"  {label:<22}" + "".join(f"{_f(None if v is None else scale * v, digits):>12}" for v in vals))
+        rows.append(f"  {'set-up s (excluded)':<22}" + "".join(f"{e['unpaced']['setup_s'] / e['unpaced']['runs']:>12.1f}"
+                                                          for e in ran))
     verdicts = [v for e in doc["results"] for v in e["targets"]]
     if verdicts:
         rows += ["", "targets"]
@@ -581,7 +596,7 @@ def format_report(doc: dict) -> str:
                     f"{'met' if r['fusion_pass'] else 'NOT met'})")
         rows += ["", f"ratios: fusion {fus}; IK {r['ik']:.1f}x faster than least_squares (target >= 100x: "
                      f"{'met' if r['ik_pass'] else 'NOT met'})"]
-    for e in doc["results"]:
+    for e in ran:
         for w in e["warnings"]:
             rows.append(f"warning ({e['cameras']}/{e['source']}): {w}")
     return "\n".join(rows)
@@ -607,7 +622,13 @@ def run(args) -> int:
             _log(args, f"{n} cameras: rendered in {render_s:.0f} s")
         roots[n] = root
         for source in sources:
-            entry = bench_entry(root, n, source, args)
+            try:
+                entry = bench_entry(root, n, source, args)
+            except Exception as exc:  # noqa: BLE001 - one failed setting is a figure too; the others go on
+                if os.environ.get("BLOBMOCAP_STRICT") == "1":
+                    raise
+                entry = failed_entry(n, source, args, exc)
+                _log(args, f"{n} cameras, {source}: FAILED: {entry['error']}")
             entry["render_s"] = round(render_s, 1)
             results.append(entry)
         _log(args, f"{n} cameras: done in {time.perf_counter() - t0:.0f} s")
