@@ -27,7 +27,8 @@ LAYER = {
     "geometry": 1, "calib": 1, "colour": 1, "background": 1, "body": 1, "metrics": 1,
     "stages": 2,
     "io": 3,
-    "runtime": 4, "studio": 4,
+    "runtime": 4, "studio": 4, "viewer": 4,
+    "benchmarks": 5,
     "cli": 5,
 }
 FORBIDDEN = {
