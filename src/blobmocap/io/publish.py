@@ -11,6 +11,8 @@ and a UTF-8 JSON object::
      "joints": {"head": [x, y, z], ...},         m, world, z up (conventions.JOINTS)
      "blobs3d": {"torso": [x, y, z], ...},       m, world (null where never seen)
      "blobs2d": {"cam_0": {"torso": [u, v], ...}, ...},   px per view (null = not found)
+     "ball": [x, y, z], "ball_vel": [vx, vy, vz], "hit": "right_foot" or null,
+                                                 (with the scene: the ball the avatar kicks)
      "flags": ["merged3d:left_hand", ...]}
 
 NaN is written as null. A subscriber::
@@ -43,14 +45,19 @@ def _xyz(a: np.ndarray) -> list | None:
     return None if any(math.isnan(v) for v in vals) else [round(v, 5) for v in vals]
 
 
-def pose_message(pose_frame, camera_names, latency_ms: float | None = None) -> dict:
-    """The JSON object of one ``types.PoseFrame`` (see the module docstring)."""
+def pose_message(pose_frame, camera_names, latency_ms: float | None = None, ball=None) -> dict:
+    """The JSON object of one ``types.PoseFrame`` (see the module docstring); ``ball``: the
+    scene's ``types.BallState`` or None."""
     per = pose_frame.perceived
     blobs2d = {}
     for name, b in zip(camera_names, per.blobs2d):
         if b is not None:
             blobs2d[name] = {bn: _xyz(b.uv[i]) for i, bn in enumerate(BLOBS)}
+    extra = {}
+    if ball is not None:
+        extra = {"ball": _xyz(ball.xyz), "ball_vel": _xyz(ball.vel), "hit": ball.hit}
     return {
+        **extra,
         "frame": int(pose_frame.frame),
         "t_us": int(pose_frame.t_us),
         "latency_ms": None if latency_ms is None else round(float(latency_ms), 3),
@@ -83,10 +90,10 @@ class PosePublisher:
             raise InputError("--publish", f"cannot bind {address}: {exc}") from None
         self.sent = 0
 
-    def send(self, pose_frame, latency_ms: float | None = None) -> None:
+    def send(self, pose_frame, latency_ms: float | None = None, ball=None) -> None:
         import zmq  # noqa: PLC0415
 
-        body = json.dumps(pose_message(pose_frame, self.camera_names, latency_ms), separators=(",", ":"))
+        body = json.dumps(pose_message(pose_frame, self.camera_names, latency_ms, ball), separators=(",", ":"))
         try:
             self._sock.send_multipart([TOPIC, body.encode()], flags=zmq.NOBLOCK)
             self.sent += 1

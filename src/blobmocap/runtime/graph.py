@@ -6,7 +6,7 @@
     head:                  Predict ◄── Fuse3D ◄── Associate ◄── ViewSet (matched by t_us)
                                          │
                                          ▼
-                                     BlobRules ─► PoseStage ─► Smooth ─► (scene) ─► outputs
+                                     BlobRules ─► PoseStage ─► Smooth ─► Scene ─► outputs
 
 Every node has the same contract: ``open(...)`` once with the session's inputs,
 ``process(packet) -> packet`` per frame, ``close()``; packets are the frozen dataclasses of
@@ -35,7 +35,7 @@ from blobmocap.types import Blobs3D, Expectation, Perceived, PoseFrame, ViewFram
 
 #: The nodes in order, for documentation, the status line and the per-stage timings.
 CAMERA_CHAIN = ("capture", "track2d")
-HEAD_CHAIN = ("associate", "fuse3d", "predict", "blob_rules", "pose", "smooth")
+HEAD_CHAIN = ("associate", "fuse3d", "predict", "blob_rules", "pose", "smooth", "scene")
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class GraphSettings:
     use_cuffs : the fused wrist/ankle cuff points go to the IK as hints.
     smooth : a One-Euro filter on the 3-D blobs and the pose (stages/smooth.py); on by
         default live, off offline.
+    scene : the ball the avatar kicks (stages/scene.py, METHOD.md §6.2).
     """
 
     fps: float = 30.0
@@ -56,6 +57,8 @@ class GraphSettings:
     kernel: str = "numba"
     use_cuffs: bool = True
     smooth: bool = False
+    #: the virtual space's ball (stages/scene.py) after the pose; on in live runs
+    scene: bool = False
 
 
 # --------------------------------------------------------------------------- camera side
@@ -109,8 +112,8 @@ class AssociateNode:
         from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
 
         self.height_m = height_m
-        self.fuse_labels = Fuse3D().open(list(rig), Fuse3DConfig(kernel=settings.kernel))
-        self.associate = Associate().open(list(rig), height_m=height_m, config=AssociateConfig(kernel=settings.kernel),
+        self.fuse_labels = Fuse3D().open(rig, Fuse3DConfig(kernel=settings.kernel))
+        self.associate = Associate().open(rig, height_m=height_m, config=AssociateConfig(kernel=settings.kernel),
                                          fps=settings.fps)
         self.fps = settings.fps
         return self
@@ -154,7 +157,7 @@ class FuseNode:
     def open(self, rig, settings: GraphSettings) -> "FuseNode":
         from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
 
-        self.fuse = Fuse3D().open(list(rig), Fuse3DConfig(kernel=settings.kernel, method="lsq"))
+        self.fuse = Fuse3D().open(rig, Fuse3DConfig(kernel=settings.kernel, method="lsq"))
         return self
 
     def process(self, a: _Associated) -> _Fused:
@@ -268,6 +271,22 @@ class SmoothNode:
         self.pose.close()
 
 
+class SceneNode:
+    """``PoseFrame -> SceneFrame``: the ball the avatar kicks (stages/scene.py)."""
+
+    def open(self, settings: GraphSettings, config=None) -> "SceneNode":
+        from blobmocap.stages.scene import Scene  # noqa: PLC0415
+
+        self.scene = Scene().open(config, fps=settings.fps)
+        return self
+
+    def process(self, pf: PoseFrame):
+        return self.scene.process(pf)
+
+    def close(self) -> None:
+        self.scene.close()
+
+
 class Head:
     """The head side of the graph: a ViewSet in, a Perceived (and the next frame's
     Expectation) out; then the pose. One instance per session; frames in time order."""
@@ -283,6 +302,7 @@ class Head:
         self.smooth = None
         if settings.smooth:
             self.smooth = SmoothNode().open(self.pose.stage, settings)
+        self.scene = SceneNode().open(settings) if settings.scene else None
         self.expectation = self.predict.expect(0)
         return self
 
@@ -292,6 +312,8 @@ class Head:
                "blob_rules": self.rules, "pose": self.pose}
         if self.smooth is not None:
             out["smooth"] = self.smooth
+        if self.scene is not None:
+            out["scene"] = self.scene
         return out
 
     def perceive(self, vs: ViewSet) -> Perceived:
@@ -306,8 +328,12 @@ class Head:
             out = self.smooth.process(out)
         return out
 
+    def play(self, pf: PoseFrame):
+        """The scene's step for a pose (a SceneFrame), or None without a scene."""
+        return None if self.scene is None else self.scene.process(pf)
+
     def close(self) -> None:
-        for node in (self.associate, self.fuse, self.predict, self.rules, self.pose, self.smooth):
+        for node in (self.associate, self.fuse, self.predict, self.rules, self.pose, self.smooth, self.scene):
             if node is not None:
                 node.close()
 

@@ -88,6 +88,9 @@ class LiveConfig:
     max_ahead: int = 3
     loops: int = 1
     smooth: bool = True
+    #: the ball the avatar kicks (stages/scene.py); ``ball_at``: where it starts, (3,) m
+    scene: bool = True
+    ball_at: tuple | None = None
     publish: str | None = "tcp://127.0.0.1:5557"
     #: (host, port) the pose is streamed to as the VMC protocol over OSC (io/vmc.py), or None
     vmc: tuple | None = None
@@ -305,13 +308,15 @@ def _warm_up(inputs, cameras, settings: GraphSettings) -> None:
 class LiveRunner:
     """Runs a session live: ``run()`` until the end of input, ``max_frames`` or a signal.
 
-    ``on_pose(pose_frame, latency_ms)`` (optional) is called in the head after each pose,
-    for the viewer and the benchmark."""
+    ``on_pose(pose_frame, latency_ms)`` and ``on_scene(scene_frame, latency_ms)``
+    (optional) are called in the head after each pose and each step of the ball, for the
+    viewer, the demo and the benchmark."""
 
-    def __init__(self, root: Path, cfg: LiveConfig = LiveConfig(), on_pose=None) -> None:
+    def __init__(self, root: Path, cfg: LiveConfig = LiveConfig(), on_pose=None, on_scene=None) -> None:
         self.root = Path(root)
         self.cfg = cfg
         self.on_pose = on_pose
+        self.on_scene = on_scene
         self.summary = RunSummary()
         self.stats = LiveStats()
         self._tty = sys.stderr.isatty()
@@ -334,7 +339,7 @@ class LiveRunner:
         self.summary.cameras = list(rig.names)
         self.fps = self.inputs.info.fps
         self.settings = GraphSettings(fps=self.fps, internal_width=cfg.internal_width, kernel=cfg.kernel,
-                                      smooth=cfg.smooth)
+                                      smooth=cfg.smooth, scene=cfg.scene)
         self.cams = [c for c in range(len(rig)) if cfg.devices is None or rig[c].name in cfg.devices]
         n_workers = cfg.workers or min(len(self.cams), os.cpu_count() or 1)
         n_workers = max(1, min(n_workers, len(self.cams)))
@@ -350,6 +355,8 @@ class LiveRunner:
         self.connected = {c: True for c in self.cams}
         dims = BodyDims.from_height(self.inputs.height_m, ratios="mocap")
         self.head = Head().open(rig, dims, self.inputs.height_m, self.settings)
+        if self.head.scene is not None and cfg.ball_at is not None:
+            self.head.scene.scene.reset(np.asarray(cfg.ball_at, dtype=float))
         self._timed_head()
         self.writers = None
         if cfg.outputs:
@@ -457,7 +464,7 @@ class LiveRunner:
         views = [None] * len(self.inputs.rig)
         views[self.cams[0]] = node.process(ViewFrame(0, 0, self.cams[0], blank, None))
         per = head.perceive(ViewSet(0, 0, tuple(views), head.expectation))
-        head.fit(per)
+        head.play(head.fit(per))
         head.close()
         node.close()
 
@@ -583,6 +590,7 @@ class LiveRunner:
             ex = self.head.predict.expect(frame)
         per = self.head.perceive(ViewSet(frame, t_us, tuple(views), ex))
         out = self.head.fit(per)
+        scene = self.head.play(out)
         # the predictions for the next frame, to every camera's 2DPM
         nxt = self.head.expectation
         self.shared.put_priors(nxt.frame, nxt.priors)
@@ -594,7 +602,7 @@ class LiveRunner:
             self.writers[1].write(frame, out.pose)
         latency_ms = (monotonic_us() - min(entry["captured_us"].values())) / 1000.0
         if self.publisher is not None:
-            self.publisher.send(out, latency_ms)
+            self.publisher.send(out, latency_ms, scene.ball if scene is not None else None)
         if self.vmc is not None:
             self.vmc.send(out.pose, frame / self.fps)
         self.stats.latency_ms.append(latency_ms)
@@ -602,6 +610,8 @@ class LiveRunner:
         self.summary.frames = self.stats.frame_sets
         if self.on_pose is not None:
             self.on_pose(out, latency_ms)
+        if self.on_scene is not None and scene is not None:
+            self.on_scene(scene, latency_ms)
 
     # -- faults -----------------------------------------------------------------------
     def _lost(self, conn) -> None:
