@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 DEMO_OUT ?= demo_session
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench clean chromium
 
 $(BIN)/python:
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found (blobmocap needs Python 3.11)"; exit 2; }
@@ -22,7 +22,18 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 demo: $(VENV)/.installed
 	$(BIN)/blobmocap demo --out $(DEMO_OUT)
 
-test: $(VENV)/.installed-test
+# The viewer's browser tests drive Debian's chromium through Playwright (never
+# `playwright install`); installed here where missing (CI runs as root on Debian).
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian's chromium for the viewer's browser tests"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else \
+	    echo "warning: chromium not found and not root: the viewer's browser tests will skip"; \
+	  fi; }
+
+test: $(VENV)/.installed-test chromium
 	$(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed-test
