@@ -33,8 +33,9 @@ chromium:
 	    echo "warning: chromium not found and not root: the viewer's browser tests will skip"; \
 	  fi; }
 
+# with chromium present, a browser test that cannot run fails instead of skipping
 test: $(VENV)/.installed-test chromium
-	$(BIN)/python -m pytest -q
+	BLOBMOCAP_REQUIRE_BROWSER=$$(command -v chromium >/dev/null 2>&1 && echo 1) $(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python bench/synth_speed.py

@@ -212,6 +212,10 @@ def _add_live(sub) -> None:
     p.add_argument("--vmc", default=None, metavar="HOST:PORT",
                    help="also stream the pose as the VMC protocol over OSC/UDP to HOST:PORT (VSeeFace, Unity "
                         "EVMC4U, ...; their usual port is 39539) (default: off)")
+    p.add_argument("--viewer", action="store_true", help="serve the web viewer (the avatar, the ball, the cameras)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address the viewer binds (default: 127.0.0.1; any other needs the token printed in the URL)")
+    p.add_argument("--port", type=int, default=8765, help="viewer port (default: 8765)")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="processes for the cameras (default: one per CPU, at most one per camera)")
     p.add_argument("--deadline", type=_positive_float, default=0.030,
@@ -241,7 +245,8 @@ def _run_live(args) -> int:
 
         vmc = parse_host_port(args.vmc)
     cfg = LiveConfig(devices=devices, realtime=not args.unpaced, lossless=args.unpaced, smooth=not args.no_smooth,
-                     publish=publish, vmc=vmc, workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
+                     publish=publish, vmc=vmc, viewer=(args.host, args.port) if args.viewer else None,
+                     workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
                      status=not args.quiet)
     if (args.session / "calibration.toml").exists():
         _writable_dir(args.session / "output")
@@ -254,31 +259,30 @@ def _run_live(args) -> int:
 
 
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="render a short session from the clip shipped in the package, then capture it back")
+    p = sub.add_parser(
+        "demo",
+        help="the main job: a rendered CMU soccer kick captured live, the avatar kicking a ball in the web viewer",
+        description="Renders (once; later runs reuse it) a 4-camera session of the shipped CMU 11_01 soccer kick, "
+        "runs it live at 30 fps through the pipeline, serves the viewer (the avatar kicks a ball placed where the "
+        "foot will meet it), and prints the accuracy against the session's ground truth.",
+    )
     p.add_argument("--out", type=Path, default=Path("demo_session"), help="session folder (default: demo_session)")
-    p.add_argument("--seconds", type=_positive_float, default=4.0, help="seconds to render (default: 4)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--headless", action="store_true", help="serve the viewer without opening a browser")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address the viewer binds (default: 127.0.0.1; any other needs the token printed in the URL)")
+    p.add_argument("--port", type=int, default=8765, help="viewer port (default: 8765)")
+    p.add_argument("--wait", type=float, default=None,
+                   help="seconds to wait for a viewer to connect before the capture starts "
+                        "(default: 30 with a browser, 0 with --headless)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or status line")
     p.set_defaults(run=_run_demo)
 
 
 def _run_demo(args) -> int:
-    clip = resources.files("blobmocap") / "data" / DEMO_CLIP
-    with resources.as_file(clip) as bvh:
-        summary = _render(
-            Path(bvh), args.out, cameras=4, seconds=args.seconds, start=0.0, seed=0, fps=30.0, height=1.70,
-            units=None, images=False, colors=[], quiet=args.quiet,
-        )
-    from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
+    from blobmocap.demo import run_demo  # noqa: PLC0415
 
-    out = args.out
-    print(f"demo: rendered {summary['frames']} frames from {len(summary['cameras'])} cameras of a real CMU walk into {out}/")
-    for item in ("calibration.toml", "session.toml", "videos/", "background/", "colors/", "truth/blobs3d.csv", "truth/joints3d.csv"):
-        print(f"  {out}/{item}")
-    run = process_session(out, ProcessConfig(overlay=True, progress=not args.quiet))
-    print(f"demo: captured the motion back from the videos ({run.frames} frames, {run.frames / run.seconds:.1f} frame-sets/s):")
-    for item in ("blobs3d.csv", "joints3d.csv", "motion.bvh", "motion.trc", "motion.c3d", "overlay/cam0.png"):
-        print(f"  {out}/output/{item}")
-    return 0
+    wait = args.wait if args.wait is not None else (0.0 if args.headless else 30.0)
+    return run_demo(args.out, headless=args.headless, host=args.host, port=args.port, wait_s=wait, quiet=args.quiet)
 
 
 # -- bench -------------------------------------------------------------------------

@@ -91,9 +91,19 @@ class LiveConfig:
     #: the ball the avatar kicks (stages/scene.py); ``ball_at``: where it starts, (3,) m
     scene: bool = True
     ball_at: tuple | None = None
+    #: (point (3,), vel (3,), limb): put the ball where that limb will kick it
+    #: (``Scene.place_for_kick``; the demo finds the kick in its session's truth)
+    kick: tuple | None = None
     publish: str | None = "tcp://127.0.0.1:5557"
     #: (host, port) the pose is streamed to as the VMC protocol over OSC (io/vmc.py), or None
     vmc: tuple | None = None
+    #: the web viewer (viewer/server.py): (host, port) or None; a host other than loopback
+    #: gets a token, printed in the URL
+    viewer: tuple | None = None
+    #: seconds to wait for the first viewer to connect before the run starts (the demo)
+    wait_viewer_s: float = 0.0
+    #: thumbnails of the cameras' images sent to the viewer, per second (0: none)
+    thumbnails_hz: float = 4.0
     outputs: bool = True
     status: bool = True
     max_frames: int | None = None
@@ -357,6 +367,9 @@ class LiveRunner:
         self.head = Head().open(rig, dims, self.inputs.height_m, self.settings)
         if self.head.scene is not None and cfg.ball_at is not None:
             self.head.scene.scene.reset(np.asarray(cfg.ball_at, dtype=float))
+        if self.head.scene is not None and cfg.kick is not None:
+            point, vel, limb = cfg.kick
+            self.head.scene.scene.place_for_kick(point, vel, limb=limb)
         self._timed_head()
         self.writers = None
         if cfg.outputs:
@@ -371,6 +384,14 @@ class LiveRunner:
             from blobmocap.io.publish import PosePublisher  # noqa: PLC0415
 
             self.publisher = PosePublisher(cfg.publish, list(rig.names))
+        self.viewer = None
+        if cfg.viewer is not None:
+            from blobmocap.viewer.server import ViewerServer, hello_message  # noqa: PLC0415
+
+            radius = self.head.scene.scene.config.radius_m if self.head.scene is not None else 0.11
+            self.viewer = ViewerServer(cfg.viewer[0], cfg.viewer[1], scene_info=hello_message(rig, radius)).start()
+            self._say(f"viewer at {self.viewer.url}")
+        self._last_thumb = 0.0
         self.vmc = None
         if cfg.vmc is not None:
             from blobmocap.io.vmc import VmcSender  # noqa: PLC0415
@@ -436,6 +457,11 @@ class LiveRunner:
             for w in range(len(self.groups)):
                 self._start_worker(w, tuple(0 for _ in self.groups[w]))
             self._wait_ready()
+            if self.viewer is not None and self.cfg.wait_viewer_s > 0 and not self.viewer.clients:
+                self._say(f"waiting up to {self.cfg.wait_viewer_s:g} s for a viewer at {self.viewer.url} ...")
+                t_end = time.monotonic() + self.cfg.wait_viewer_s
+                while not self.viewer.clients and time.monotonic() < t_end and not self.shared.stop.is_set():
+                    time.sleep(0.1)
             # one start time for every camera's paced source, a moment ahead of now
             self.shared.t0_us.value = monotonic_us() + 50_000
             self.shared.go.set()
@@ -591,6 +617,8 @@ class LiveRunner:
         per = self.head.perceive(ViewSet(frame, t_us, tuple(views), ex))
         out = self.head.fit(per)
         scene = self.head.play(out)
+        if scene is not None and scene.ball.hit:
+            self.summary.count("ball_hits")
         # the predictions for the next frame, to every camera's 2DPM
         nxt = self.head.expectation
         self.shared.put_priors(nxt.frame, nxt.priors)
@@ -605,6 +633,8 @@ class LiveRunner:
             self.publisher.send(out, latency_ms, scene.ball if scene is not None else None)
         if self.vmc is not None:
             self.vmc.send(out.pose, frame / self.fps)
+        if self.viewer is not None and scene is not None:
+            self._to_viewer(scene, latency_ms)
         self.stats.latency_ms.append(latency_ms)
         self.stats.frame_sets += 1
         self.summary.frames = self.stats.frame_sets
@@ -612,6 +642,24 @@ class LiveRunner:
             self.on_pose(out, latency_ms)
         if self.on_scene is not None and scene is not None:
             self.on_scene(scene, latency_ms)
+
+    def _to_viewer(self, scene, latency_ms: float) -> None:
+        from blobmocap.viewer.server import frame_message  # noqa: PLC0415
+
+        st = self.stats
+        fps = st.frame_sets / max(time.perf_counter() - st.started, 1e-9)
+        hud = {"fps": round(fps, 1), "latency_ms": round(latency_ms, 1), "dropped": st.dropped}
+        self.viewer.publish(frame_message(scene, self.inputs.rig.names, hud))
+        now = time.monotonic()
+        if self.cfg.thumbnails_hz > 0 and now - self._last_thumb > 1.0 / self.cfg.thumbnails_hz:
+            import cv2  # noqa: PLC0415
+
+            self._last_thumb = now
+            for c in self.cams:
+                small = cv2.resize(self.shared.image(c, scene.frame), (160, 120), interpolation=cv2.INTER_AREA)
+                ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
+                if ok:
+                    self.viewer.publish_thumbnail(self.inputs.rig[c].name, jpeg.tobytes())
 
     # -- faults -----------------------------------------------------------------------
     def _lost(self, conn) -> None:
@@ -680,6 +728,8 @@ class LiveRunner:
             pose_w.close(dims=self.head.pose.stage.dims)
         if self.publisher is not None:
             self.publisher.close()
+        if self.viewer is not None:
+            self.viewer.stop()
         if self.vmc is not None:
             self.vmc.close()
             if self.vmc.errors:
