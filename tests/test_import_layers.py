@@ -28,7 +28,7 @@ LAYER = {
     "stages": 2,
     "io": 3,
     "runtime": 4, "studio": 4, "viewer": 4,
-    "benchmarks": 5, "demo": 5,
+    "benchmarks": 5, "demo": 5, "render": 5,
     "cli": 5,
 }
 FORBIDDEN = {

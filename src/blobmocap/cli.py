@@ -285,6 +285,59 @@ def _run_demo(args) -> int:
     return run_demo(args.out, headless=args.headless, host=args.host, port=args.port, wait_s=wait, quiet=args.quiet)
 
 
+# -- render ------------------------------------------------------------------------
+def _add_render(sub) -> None:
+    p = sub.add_parser(
+        "render",
+        help="write mp4s of a processed session: the avatar and the ball, and the skeleton over each camera's video",
+        description="Render what process or live wrote (SESSION/output/joints3d.csv) into SESSION/output/render/: "
+        "avatar.mp4 (the 14-part avatar, the ball and the floor from a virtual camera around the subject) and "
+        "overlay_<camera>.mp4 (each camera's video with the fitted skeleton and the ball projected by that camera). "
+        "The ball is the scene's, simulated again from the joints: by default placed where the session's own "
+        "joints kick hardest.",
+    )
+    p.add_argument("session", type=Path, help="processed session folder (output/joints3d.csv)")
+    p.add_argument("--view", default="30,20,4.5", metavar="AZ,EL,DIST",
+                   help="avatar viewpoint around the subject's mean pelvis: azimuth from +x towards +y and "
+                        "elevation in degrees, distance in metres (default: 30,20,4.5)")
+    p.add_argument("--size", default="960x540", metavar="WxH", help="avatar.mp4 size, even pixels (default: 960x540)")
+    p.add_argument("--fov", type=_positive_float, default=50.0,
+                   help="avatar camera's horizontal field of view, degrees (default: 50)")
+    ball = p.add_mutually_exclusive_group()
+    ball.add_argument("--ball", default=None, metavar="X,Y,Z",
+                      help="start the ball at rest here, m world (default: in front of the session's hardest kick)")
+    ball.add_argument("--no-ball", action="store_true", help="no ball")
+    p.add_argument("--camera", action="append", default=[], metavar="NAME",
+                   help="write the overlay of this calibrated camera only; repeat for more (default: every camera "
+                        "with a video)")
+    p.add_argument("--no-avatar", action="store_true", help="do not write avatar.mp4")
+    p.add_argument("--no-overlay", action="store_true", help="do not write the overlay videos")
+    p.add_argument("--max-frames", type=_positive_int, default=None, help="render only the first N frames (default: all)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(run=_run_render)
+
+
+def _run_render(args) -> int:
+    from blobmocap.render import RenderConfig, parse_size, parse_view, parse_xyz, render_session  # noqa: PLC0415
+
+    if args.no_avatar and args.no_overlay:
+        raise InputError("--no-avatar --no-overlay", "nothing to render")
+    cfg = RenderConfig(
+        view=parse_view(args.view), size=parse_size(args.size), fov_deg=min(args.fov, 170.0), ball=not args.no_ball,
+        ball_at=None if args.ball is None else parse_xyz(args.ball), avatar=not args.no_avatar,
+        overlays=not args.no_overlay, cameras=tuple(args.camera) or None, max_frames=args.max_frames,
+        progress=not args.quiet,
+    )
+    summary = render_session(args.session, cfg)
+    for w in summary.warnings:
+        print(f"blobmocap render: warning: {w}", file=sys.stderr)
+    names = ", ".join(f.name for f in summary.files) or "nothing"
+    touched = f"; touched on {summary.hits} frame(s)" if cfg.ball else ""
+    print(f"rendered {summary.frames} frames: {names} in {Path(args.session) / 'output' / 'render'}/; "
+          f"ball: {summary.ball}{touched}")
+    return 0
+
+
 # -- bench -------------------------------------------------------------------------
 def _add_bench(sub) -> None:
     from blobmocap.benchmarks.pipeline import add_arguments  # noqa: PLC0415 - argparse only, no heavy imports
@@ -324,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learn_colors(sub)
     _add_process(sub)
     _add_live(sub)
+    _add_render(sub)
     _add_demo(sub)
     _add_bench(sub)
     return parser
