@@ -87,6 +87,27 @@ def test_rig_indexing_names_and_projection(rig4: Rig) -> None:
     assert rig4.project(np.array([0.0, 0.0, 1.0])).shape == (4, 1, 2)
 
 
+def test_project_view_is_camera_project(rig4: Rig) -> None:
+    """Rig.project_view(c, xyz) gives Camera.project's numbers bit for bit (and
+    project(xyz)[c]'s): points in front, behind the camera, NaN, a single point, a
+    non-contiguous array (which takes the copying branch)."""
+    rng = np.random.default_rng(4)
+    for c, cam in enumerate(rig4):
+        for n in (1, 2, 5, 40):
+            xyz = rng.uniform([-1.5, -1.5, 0.0], [1.5, 1.5, 2.0], (n, 3))
+            np.testing.assert_array_equal(rig4.project_view(c, xyz), cam.project(xyz))
+            np.testing.assert_array_equal(rig4.project_view(c, xyz), rig4.project(xyz)[c])
+        xyz = rng.uniform([-1.5, -1.5, 0.0], [1.5, 1.5, 2.0], (12, 3))
+        xyz[3] = cam.center - 0.5 * cam.R[2]  # behind it
+        xyz[5, 1] = np.nan
+        got = rig4.project_view(c, xyz)
+        np.testing.assert_array_equal(got, cam.project(xyz))
+        assert np.isnan(got[[3, 5]]).all() and np.isfinite(np.delete(got, [3, 5], axis=0)).all()
+        strided = np.asfortranarray(xyz)
+        np.testing.assert_array_equal(rig4.project_view(c, strided), cam.project(xyz))
+    assert rig4.project_view(0, np.zeros((0, 3))).shape == (0, 2)
+
+
 def test_rig4_geometry(rig4: Rig) -> None:
     for cam in rig4:
         assert cam.size == ImageSize(480, 640)

@@ -3,7 +3,8 @@
 References: a brute-force 1-D minimisation of the eq. 4 objective (scipy's bounded
 ``minimize_scalar``), ``numpy.linalg.lstsq`` on the stacked projector equations, and the
 textbook cross-product formula of the line-line distance. Seeded local RNGs.
-Tolerances: exact rays 1e-9 m; against the references 1e-7 (m or ray parameter).
+Tolerances: exact rays 1e-9 m; against the references 1e-7 (m or ray parameter); the
+least-squares point's small-input path against its general path 1e-9 m.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
+from blobmocap.geometry import rays
 from blobmocap.geometry.rays import (
     closest_point_on_ray,
     least_squares_point,
@@ -235,6 +237,67 @@ def test_least_squares_nan_and_degenerate() -> None:
     assert np.all(np.isnan(least_squares_point(np.array([[0.0, 0, 0], [0, 0, 1.0]]), np.array([d, 3 * d]))))
     assert np.all(np.isnan(least_squares_point(O, D, np.zeros(3))))
     assert least_squares_point(rng.normal(size=(6, 4, 3)), rng.normal(size=(6, 4, 3))).shape == (6, 3)
+
+
+def _lstsq_point(O: np.ndarray, D: np.ndarray, w: np.ndarray) -> np.ndarray:
+    U = D / np.linalg.norm(D, axis=1, keepdims=True)
+    M = np.eye(3)[None] - U[:, :, None] * U[:, None, :]
+    s = np.sqrt(w)[:, None, None]
+    ref, *_ = np.linalg.lstsq((s * M).reshape(-1, 3), (s * (M @ O[:, :, None])).reshape(-1), rcond=None)
+    return ref
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_least_squares_small_path_matches_the_general_one_and_lstsq(seed: int) -> None:
+    """One unweighted set of up to SMALL_RAYS finite rays takes the Python-float path
+    (Cramer's rule); weights of one take the general one (LAPACK): they agree to 1e-9 m,
+    and both with lstsq; noisy rays, and near-parallel pairs."""
+    rng = np.random.default_rng(500 + seed)
+    for J in range(2, rays.SMALL_RAYS + 1):
+        O, D = _rays_through(rng.uniform(-1, 1, 3), J, rng)
+        D = D + rng.normal(scale=0.05, size=D.shape) * np.linalg.norm(D, axis=1, keepdims=True)
+        if seed % 4 == 3:  # a pair 1e-3 rad apart (well above the parallel threshold)
+            O, D = O[:2].copy(), D[:2].copy()
+            side = np.cross(D[0], [0.0, 0.0, 1.0])
+            D[1] = D[0] + 1e-3 * np.linalg.norm(D[0]) * side / np.linalg.norm(side)
+            O[1] = O[0] + [0.0, 0.0, 0.01]
+        small = rays._least_squares_small(O.tolist(), D.tolist())
+        assert small is not None
+        np.testing.assert_array_equal(least_squares_point(O, D), small)
+        general = least_squares_point(O, D, np.ones(len(O)))
+        scale = max(1.0, float(np.abs(general).max()))
+        np.testing.assert_allclose(small, general, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(small, _lstsq_point(O, D, np.ones(len(O))), rtol=0, atol=1e-7 * scale)
+
+
+def test_least_squares_small_path_hands_over_what_it_does_not_take() -> None:
+    """A NaN or infinite ray, a zero direction, weights, batches, other dtypes and more
+    than SMALL_RAYS rays go to the general path: the results are its own (NaN rays
+    dropped, not NaN out)."""
+    rng = np.random.default_rng(3)
+    O, D = _rays_through(np.array([0.2, -0.1, 1.0]), 5, rng)
+    for bad in ("nan_o", "inf_d", "zero_d"):
+        O2, D2 = O.copy(), D.copy()
+        if bad == "nan_o":
+            O2[1, 2] = np.nan
+        elif bad == "inf_d":
+            D2[1, 0] = np.inf
+        else:
+            D2[1] = 0.0
+        assert rays._least_squares_small(O2.tolist(), D2.tolist()) is None
+        keep = np.arange(5) != 1
+        np.testing.assert_array_equal(least_squares_point(O2, D2), least_squares_point(O2, D2, keep.astype(float)))
+        np.testing.assert_allclose(least_squares_point(O2, D2), least_squares_point(O[keep], D[keep]), atol=1e-9)
+    many_O, many_D = _rays_through(np.zeros(3), rays.SMALL_RAYS + 1, rng)
+    np.testing.assert_array_equal(least_squares_point(many_O, many_D),
+                                  least_squares_point(many_O, many_D, np.ones(len(many_O))))
+    np.testing.assert_allclose(least_squares_point(O.astype(np.float32), D.astype(np.float32)),
+                               least_squares_point(O, D), atol=1e-5)
+    # a broadcast origin: the general path
+    np.testing.assert_allclose(least_squares_point(O[None], D[None])[0], least_squares_point(O, D), atol=1e-9)
+    # no rays at all, one ray: no point (both paths)
+    assert np.isnan(least_squares_point(np.zeros((0, 3)), np.zeros((0, 3)))).all()
+    assert np.isnan(least_squares_point(O[:1], D[:1])).all()
 
 
 def test_bad_shapes_raise() -> None:

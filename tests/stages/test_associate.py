@@ -245,14 +245,17 @@ def _pair(rig):
 
 
 def test_kernels_match_opencv_projection_and_undistortion(rig4):
-    """The closed formulas of _associate_kernels against cv2.projectPoints and
-    cv2.undistortPoints (with Associate's criterion): the same numbers bit for bit for
-    camera-frame points and pixels, and NaN behind the camera; from world points within
-    1e-9 px (1e-12 relative: points beside the camera project far out), as
-    Camera.project transforms them with numpy's BLAS product, which may round the last
-    bit differently."""
+    """The closed formulas of _associate_kernels against their references: the
+    undistortion against cv2.undistortPoints (with Associate's criterion), the projection
+    against Camera.project (geometry/camera.py, cv2.projectPoints of R X + t). The same
+    numbers bit for bit for pixels and for camera-frame points (a camera at the identity
+    pose, where Camera.project's transform is exact), and NaN behind the camera; from
+    world points within 1e-9 px (1e-12 relative: points beside the camera project far
+    out), as Camera.project transforms them with numpy's BLAS product, which may round the
+    last bit differently."""
     import cv2
 
+    from blobmocap.geometry.camera import Camera
     from blobmocap.stages import _associate_kernels as ak
     from blobmocap.stages.associate import _UNDISTORT_CRITERIA
 
@@ -265,15 +268,57 @@ def test_kernels_match_opencv_projection_and_undistortion(rig4):
         got = ak.undistort_points(uv, cam.K, cam.dist, _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
         np.testing.assert_array_equal(got[ok], want)
         assert np.isnan(got[~ok]).all()
+        at_origin = Camera(cam.name, cam.size, cam.K, cam.dist, np.eye(3), np.zeros(3))
         Xc = rng.uniform([-2.0, -2.0, 0.2], [2.0, 2.0, 6.0], (2000, 3))
-        want, _ = cv2.projectPoints(Xc[:, None], np.zeros(3), np.zeros(3), cam.K, cam.dist)
-        np.testing.assert_array_equal(ak.project_points(Xc, np.eye(3), np.zeros(3), cam.K, cam.dist), want[:, 0])
+        np.testing.assert_array_equal(ak.project_points(Xc, np.eye(3), np.zeros(3), cam.K, cam.dist),
+                                      at_origin.project(Xc))
         X = rng.uniform([-3.0, -3.0, -0.5], [3.0, 3.0, 2.5], (2000, 3))
         X[:50] = cam.center - rng.uniform(0.1, 1.0, (50, 1)) * cam.R[2] + rng.normal(size=(50, 3)) * 0.05  # behind it
         want = cam.project(X)
         got = ak.project_points(X, cam.R, cam.t, cam.K, cam.dist)
         np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def test_kernel_least_squares_is_rays_least_squares_point():
+    """_associate_kernels._lsq_rows (the refinement of the compiled path) against its
+    reference, geometry.rays.least_squares_point: bit for bit, as it is the compiled copy
+    of that function's small-input path (the same operations in the same order; numba
+    does not contract a * b + c without fastmath); selected rows in any order, and NaN for
+    rays that fix no point."""
+    from blobmocap.geometry.rays import least_squares_point
+    from blobmocap.stages import _associate_kernels as ak
+
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        N = int(rng.integers(1, 9))
+        X = rng.uniform([-1.0, -1.0, 0.0], [1.0, 1.0, 2.0])
+        O = rng.normal(size=(N, 3)) * 3.0
+        D = (X - O) * rng.uniform(0.5, 2.0, (N, 1)) + rng.normal(scale=0.02, size=(N, 3))
+        sel = rng.permutation(N)[: int(rng.integers(1, N + 1))]
+        want = least_squares_point(O[sel], D[sel])
+        got = ak._lsq_rows(O, D, np.concatenate([sel, [-1, -1]]).astype(np.int64), len(sel))
+        np.testing.assert_array_equal(got, want)
+    O = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    D = np.array([[1.0, 1.0, 0.0], [3.0, 3.0, 0.0]])  # parallel
+    assert np.isnan(ak._lsq_rows(O, D, np.arange(2), 2)).all() and np.isnan(least_squares_point(O, D)).all()
+
+
+def test_open_takes_the_rigs_arrays(rig4):
+    """Associate.open takes a Rig (its camera-first arrays, shared) or a sequence of
+    Camera (made into a Rig); the two give the same frame."""
+    from blobmocap.calib.rig import Rig
+
+    for kernel in ("numba", "numpy"):
+        cfg = AssociateConfig(kernel=kernel)
+        with_rig = Associate().open(rig4, config=cfg)
+        assert with_rig.rig is rig4 and with_rig._Ks is rig4.arrays().K and with_rig._centers is rig4.arrays().centres
+        with_list = Associate().open(list(rig4), config=cfg)
+        assert isinstance(with_list.rig, Rig) and with_list.rig.names == rig4.names
+        views = make_views(rig4, np.random.default_rng(5))
+        _assert_same(with_rig.process(views, TORSO, None), with_list.process(views, TORSO, None))
+    with pytest.raises(ValueError, match="at least one camera"):
+        Associate().open([])
 
 
 def _jittered(rng, scale=0.03):

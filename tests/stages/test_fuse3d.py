@@ -478,6 +478,45 @@ def test_kernel_agrees_on_parallel_rays(rig4) -> None:
     assert b.held.all()
 
 
+def test_kernel_least_squares_is_rays_least_squares_point() -> None:
+    """_fuse_kernels._least_squares (method "lsq" in the kernel) against its reference,
+    geometry.rays.least_squares_point, on the rays of a bitmask: within 1e-9 m (the kernel
+    builds and solves the normal equations in its own order), NaN alike for rays that fix
+    no point."""
+    from blobmocap.stages import _fuse_kernels
+
+    rng = np.random.default_rng(21)
+    for _ in range(300):
+        C = int(rng.integers(2, 9))
+        X = rng.uniform([-1.0, -1.0, 0.0], [1.0, 1.0, 2.0])
+        centers = rng.normal(size=(C, 3)) * 3.0
+        u = X - centers + rng.normal(scale=0.02, size=(C, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        pick = int(rng.integers(1, 1 << C))
+        sel = (pick >> np.arange(C)) & 1 == 1
+        want = least_squares_point(centers, u, sel.astype(np.float64))
+        got = np.array(_fuse_kernels._least_squares(pick, u, centers))
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        assert np.isnan(got).all() == (sel.sum() < 2)
+
+
+def test_open_takes_the_rigs_arrays(rig4) -> None:
+    """Fuse3D.open takes a Rig (its camera-first arrays, shared) or a sequence of Camera
+    (made into a Rig, the same fusion)."""
+    for kernel in ("numba", "numpy"):
+        with_rig = Fuse3D().open(rig4, Fuse3DConfig(kernel=kernel))
+        assert with_rig._rig is rig4 and with_rig._centers is rig4.arrays().centres and with_rig._R is rig4.arrays().R
+        with_list = Fuse3D().open(list(rig4), Fuse3DConfig(kernel=kernel))
+        assert with_list._rig.names == rig4.names
+        for views in random_frames(np.random.default_rng(8), rig4, 5, 6):
+            assert_same_fusion(with_rig, with_list, with_rig.process(views), with_list.process(views))
+    with pytest.raises(ValueError, match="at least one camera"):
+        Fuse3D().open([])
+    with pytest.raises(ValueError, match="camera 1 expected a Camera"):
+        Fuse3D().open([rig4[0], "cam_1"])
+
+
 def test_kernel_constants_match_the_geometry_module() -> None:
     from blobmocap.geometry import rays
     from blobmocap.stages import _fuse_kernels

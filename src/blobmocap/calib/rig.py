@@ -71,6 +71,9 @@ _CAMERA_KEYS: Final[frozenset[str]] = frozenset(
 )
 #: ``[metadata]`` keys that only FreeMoCap writes (its translations are in mm).
 _FREEMOCAP_KEYS: Final[frozenset[str]] = frozenset({"charuco_square_size", "charuco_board_object"})
+#: The zero pose of cv2.projectPoints (the points are transformed with the exact R first).
+_ZERO3: Final[np.ndarray] = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,16 +160,43 @@ class Rig:
             xyz = xyz[None, :]
         if xyz.ndim != 2 or xyz.shape[1] != 3:
             raise ValueError(f"xyz_world: expected (N, 3), got {xyz.shape}")
-        a = self.arrays()
         out = np.full((len(self.cameras), xyz.shape[0], 2), np.nan)
-        zero = np.zeros(3)
         for c in range(len(self.cameras)):
-            R, t = a.R[c], a.t[c]
-            z = xyz @ R[2] + t[2]
-            ok = np.isfinite(z) & (z > 1e-9)
-            if ok.any():
-                uv, _ = cv2.projectPoints((xyz[ok] @ R.T + t)[:, None, :], zero, zero, a.K[c], a.dist[c])
-                out[c, ok] = uv.reshape(-1, 2)
+            self._project_into(c, xyz, out[c])
+        return out
+
+    def project_view(self, c: int, xyz_world: np.ndarray) -> np.ndarray:
+        """Project points into camera ``c`` only: :meth:`project`'s row ``c``, for a stage
+        that projects into some views, a view at a time, every frame.
+
+        c : int, camera index. xyz_world : (N, 3) float64 ndarray, m, world frame; **not
+        checked** (the caller's own array; :meth:`project` and :meth:`Camera.project` check
+        theirs). Returns (N, 2) float64 distorted pixels, px; NaN where the point is NaN or
+        behind the camera. The same numbers as ``Camera.project`` and ``project(xyz)[c]``.
+        """
+        return self._project_into(c, xyz_world, None)
+
+    def _project_into(self, c: int, xyz: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+        """Camera.project's arithmetic for camera ``c`` of (N, 3) float64 ``xyz``: into
+        ``out`` (N, 2), NaN already, or a new array (None)."""
+        views = self.__dict__.get("_projection")
+        if views is None:  # per camera, the views of the arrays that a projection reads
+            a = self.arrays()
+            views = tuple((a.R[i], a.t[i], a.R[i, 2], a.t[i, 2], a.K[i], a.dist[i]) for i in range(len(self.cameras)))
+            object.__setattr__(self, "_projection", views)
+        R, t, R2, t2, K, dist = views[c]
+        z = xyz @ R2 + t2
+        ok = np.isfinite(z) & (z > 1e-9)
+        if out is None:
+            if xyz.flags.c_contiguous and ok.all():
+                # the common case: no NaN array to fill, and no copy (xyz[ok] would be a
+                # C-contiguous copy of the same numbers: the same product)
+                uv, _ = cv2.projectPoints((xyz @ R.T + t)[:, None, :], _ZERO3, _ZERO3, K, dist)
+                return uv.reshape(-1, 2)
+            out = np.full((xyz.shape[0], 2), np.nan)
+        if ok.any():
+            uv, _ = cv2.projectPoints((xyz[ok] @ R.T + t)[:, None, :], _ZERO3, _ZERO3, K, dist)
+            out[ok] = uv.reshape(-1, 2)
         return out
 
 

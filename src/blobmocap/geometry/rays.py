@@ -16,6 +16,8 @@ Convention:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: sin² of the smallest angle between two directions still treated as non-parallel
@@ -217,7 +219,30 @@ def least_squares_point(O: np.ndarray, D: np.ndarray, w: np.ndarray | None = Non
     w : (..., J) float >= 0, optional weights (0 drops a ray).
     Returns (..., 3) float64, m. Rows with NaN are ignored; NaN where the remaining rays do
     not fix a point (fewer than two non-parallel rays).
+
+    This is the reference of the compiled copies (stages/_associate_kernels._lsq_rows,
+    stages/_fuse_kernels._least_squares; their tests compare them with it). One set of at
+    most :data:`SMALL_RAYS` finite rays without weights, as (J, 3) float64 arrays (the
+    association's refinements, every frame), is solved with Python floats
+    (:func:`_least_squares_small`): there numpy's and LAPACK's per-call costs are the whole
+    cost (~60 µs a call against ~5 µs for 2 to 4 rays, one core). The two agree to rounding
+    (tests: 1e-9 m); only a ray set at the parallel threshold itself could come out NaN in
+    one and not the other.
     """
+    if (
+        w is None
+        and type(O) is np.ndarray
+        and type(D) is np.ndarray
+        and O.ndim == 2
+        and O.shape == D.shape
+        and O.shape[1] == 3
+        and O.shape[0] <= SMALL_RAYS
+        and O.dtype == np.float64
+        and D.dtype == np.float64
+    ):
+        X = _least_squares_small(O.tolist(), D.tolist())
+        if X is not None:
+            return X
     U, O, ww = _clean_rays(O, D, w, "least_squares_point")
     wU = ww[..., None] * U
     wsum = ww.sum(axis=-1)
@@ -231,3 +256,57 @@ def least_squares_point(O: np.ndarray, D: np.ndarray, w: np.ndarray | None = Non
         A = np.where(ok[..., None, None], A, _EYE3)
     X = np.linalg.solve(A, b[..., None])[..., 0]
     return np.where(ok[..., None], X, np.nan)
+
+
+#: Up to this many rays, :func:`least_squares_point` of one unweighted set of finite rays
+#: takes :func:`_least_squares_small` (a Python loop: ~1 µs a ray, against ~60 µs a call
+#: for the general path).
+SMALL_RAYS = 16
+
+
+def _least_squares_small(O: list, D: list) -> np.ndarray | None:
+    """:func:`least_squares_point` of J finite rays, weight 1 each, in Python floats:
+    (J, 3) origins and directions as nested lists → (3,) float64 m, NaN when the rays do
+    not fix a point; None when a ray is not finite or has a zero (or overflowing)
+    direction (the caller then takes the general path, which drops it).
+
+    The same normal equations and the same parallel test (det(A) > 1e-12 J³) as the
+    general path, the unit directions bit for bit (d / sqrt(d·d)); the 3 x 3 system solved
+    by Cramer's rule. These are the operations, in their order, of the association's
+    former private copy (stages/associate.py ``_lsq_point``), kept so that its numpy path
+    gives the same numbers as before and stages/_associate_kernels._lsq_rows, the compiled
+    copy, stays equal to this reference bit for bit (tests/stages/test_associate.py).
+    """
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    n = 0
+    for (ox, oy, oz), (dx, dy, dz) in zip(O, D):
+        s2 = dx * dx + dy * dy + dz * dz
+        if not (0.0 < s2 < math.inf and math.isfinite(ox + oy + oz)):
+            return None
+        s = math.sqrt(s2)
+        ux, uy, uz = dx / s, dy / s, dz / s
+        uo = ux * ox + uy * oy + uz * oz
+        a00 += 1.0 - ux * ux
+        a11 += 1.0 - uy * uy
+        a22 += 1.0 - uz * uz
+        a01 -= ux * uy
+        a02 -= ux * uz
+        a12 -= uy * uz
+        b0 += ox - ux * uo
+        b1 += oy - uy * uo
+        b2 += oz - uz * uo
+        n += 1
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not det > _PARALLEL_SIN2 * float(n) ** 3:
+        return np.full(3, np.nan)
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return np.array([
+        (c00 * b0 + c01 * b1 + c02 * b2) / det,
+        (c01 * b0 + c11 * b1 + c12 * b2) / det,
+        (c02 * b0 + c12 * b1 + c22 * b2) / det,
+    ])

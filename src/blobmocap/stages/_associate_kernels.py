@@ -177,8 +177,10 @@ def project_hypotheses(X, Rs, ts, Ks, dists):
 
 @_helper
 def _lsq_rows(O, Dr, sel, n):
-    """associate._lsq_point of the rays sel[:n] of (O, Dr): the same normal equations,
-    solved by Cramer's rule, in the same order. NaN when they do not fix a point."""
+    """geometry.rays.least_squares_point of the rays sel[:n] of (O, Dr), its reference:
+    the compiled copy of its small-input path (rays._least_squares_small: the same normal
+    equations, solved by Cramer's rule, in the same order; tests/stages/test_associate.py
+    checks them bit for bit). NaN when they do not fix a point."""
     a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
     for t in range(n):
         r = sel[t]

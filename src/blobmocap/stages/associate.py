@@ -57,9 +57,10 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from blobmocap.calib.rig import Rig
 from blobmocap.conventions import BLOB_INDEX, BLOBS
 from blobmocap.geometry.camera import Camera
-from blobmocap.geometry.rays import _PARALLEL_SIN2, reliability
+from blobmocap.geometry.rays import least_squares_point, reliability
 from blobmocap.stages.track2d import Candidates, Tracked2D, frames_of, session_fps
 from blobmocap.types import Blobs2D, Blobs3D
 
@@ -71,7 +72,6 @@ _PAIRS = {"hands": (LH, RH, 1.05, (0, 1)), "feet": (LF, RF, 1.25, (2, 3))}
 PAIR_ROWS = {name: ((a, b), cuffs) for name, (a, b, _, cuffs) in _PAIRS.items()}
 #: Camera.undistort's criterion (repeated: the loop calls cv2 directly, see Associate).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
-_ZERO3 = np.zeros(3)
 _NAN3 = np.full(3, np.nan)
 _NO_PRED = np.zeros((0, 3))
 _LIMBS = [LH, RH, LF, RF]
@@ -176,14 +176,16 @@ class Associate:
       About 0.35 ms a frame-set of 4 views (one core) against 1.4 ms with the kernels
       of the hypotheses and support only, and 2.2 ms for the numpy path.
 
-    The camera constants are stacked at ``open``, and the side checks' durations turned
-    into frames of the session's rate (``flip_frames``, ``drift_frames``,
-    ``hand_flip_frames``: the nearest whole number, at least 1)."""
+    The camera constants are the rig's (``Rig.arrays()``, the projections
+    ``Rig.project_view``, the refinements ``rays.least_squares_point``), and the side
+    checks' durations are turned into frames of the session's rate (``flip_frames``,
+    ``drift_frames``, ``hand_flip_frames``: the nearest whole number, at least 1)."""
 
-    def open(self, cameras: Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig(), *,
+    def open(self, rig: Rig | Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig(), *,
              fps: float = 30.0) -> "Associate":
-        """cameras: the calibrated views; height_m: the subject's stature (the metre
-        settings are for 1.70 m); fps: the session's frame rate."""
+        """rig: the calibrated views (a Rig, or a sequence of Camera, made into one);
+        height_m: the subject's stature (the metre settings are for 1.70 m); fps: the
+        session's frame rate."""
         if config.kernel not in ("numba", "numpy"):
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         fps = session_fps(fps, "Associate.open")
@@ -191,7 +193,8 @@ class Associate:
             value = getattr(config, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"config.{name}: expected a duration > 0 s, got {value!r}")
-        self.cams = list(cameras)
+        self.rig = rig if isinstance(rig, Rig) else Rig(tuple(rig))
+        self.cams = list(self.rig.cameras)
         self.cfg = config
         self.fps = fps
         self.flip_frames, self.drift_frames, self.hand_flip_frames = (
@@ -223,20 +226,11 @@ class Associate:
         # again from the facing as soon as there is one
         self._unsure = {name: False for name in _PAIRS}
         self._unsure_since = {name: 0 for name in _PAIRS}  # the frame the guess began on
-        self._K = [c.K for c in self.cams]
-        self._dist = [c.dist for c in self.cams]
-        self._R = [c.R for c in self.cams]
-        self._RT = [np.ascontiguousarray(c.R.T) for c in self.cams]
-        self._t = [c.t for c in self.cams]
-        self._centers = np.stack([c.center for c in self.cams]) if self.cams else np.zeros((0, 3))
-        self._principal = [c.K[:2, 2] for c in self.cams]
-        # camera-first constants of the kernels
-        C = len(self.cams)
-        self._Ks = np.array(self._K, dtype=np.float64).reshape(C, 3, 3)
-        self._dists = np.array(self._dist, dtype=np.float64).reshape(C, 5)
-        self._Rs = np.array(self._R, dtype=np.float64).reshape(C, 3, 3)
-        self._ts = np.array(self._t, dtype=np.float64).reshape(C, 3)
-        if self._ak is not None and C:
+        # the rig's camera-first arrays (both paths; the kernels take them as they are)
+        a = self.rig.arrays()
+        self._Ks, self._dists, self._Rs, self._ts, self._centers = a.K, a.dist, a.R, a.t, a.centres
+        self._principal = a.K[:, :2, 2]  # (C, 2) px: where the numpy path undistorts NaN pixels
+        if self._ak is not None:
             self._warm_up()
         return self
 
@@ -444,11 +438,12 @@ class Associate:
             uv = np.concatenate([np.concatenate([c.uv, c.cuff_uv]) for _, c in parts])
             ok = np.isfinite(uv).all(axis=1)
             pts = np.where(ok[:, None], uv, self._principal[v])
-            xy = cv2.undistortPoints(pts[:, None, :], self._K[v], self._dist[v], None, None, None, _UNDISTORT_CRITERIA)[:, 0]
+            xy = cv2.undistortPoints(pts[:, None, :], self._Ks[v], self._dists[v], None, None, None,
+                                     _UNDISTORT_CRITERIA)[:, 0]
             d = np.empty((len(uv), 3))
             d[:, :2] = xy
             d[:, 2] = 1.0
-            d = d @ self._R[v]  # R^T d for each row
+            d = d @ self._Rs[v]  # R^T d for each row
             d /= np.sqrt((d * d).sum(axis=1))[:, None]
             d[~ok] = np.nan
             i = 0
@@ -469,20 +464,6 @@ class Associate:
             else:
                 z = np.zeros((0, 3))
                 out[name] = _Rays(cands, np.zeros(0, np.int64), np.zeros(0, np.int64), z, z, z)
-        return out
-
-    def _project(self, v: int, X: np.ndarray) -> np.ndarray:
-        """(H, 3) world points → (H, 2) px of view v, as Camera.project (NaN behind it)."""
-        R, t = self._R[v], self._t[v]
-        z = X @ R[2] + t[2]
-        ok = z > 1e-9  # X is finite here
-        if ok.all():
-            uv, _ = cv2.projectPoints((X @ self._RT[v] + t)[:, None, :], _ZERO3, _ZERO3, self._K[v], self._dist[v])
-            return uv.reshape(-1, 2)
-        out = np.full((len(X), 2), np.nan)
-        if ok.any():
-            uv, _ = cv2.projectPoints((X[ok] @ self._RT[v] + t)[:, None, :], _ZERO3, _ZERO3, self._K[v], self._dist[v])
-            out[ok] = uv.reshape(-1, 2)
         return out
 
     # -- hypotheses ---------------------------------------------------------------
@@ -542,7 +523,7 @@ class Associate:
         P = np.empty((V, H, 2))
         cuv = np.full((V, K, 2), np.nan)
         for i, v in enumerate(views):
-            P[i] = self._project(v, X)
+            P[i] = self.rig.project_view(v, X)  # X: finite hypotheses
             cuv[i, : len(cands[v].uv)] = cands[v].uv
         found = self._greedy(X, _distances(P, cuv), views, r)
         if len(found) == 1:
@@ -644,7 +625,7 @@ class Associate:
 
     def _refine(self, support, r: _Rays) -> np.ndarray:
         rows = [r.row[v, k] for v, k in support.items()]
-        return _lsq_point(r.o[rows], r.d[rows])
+        return least_squares_point(r.o[rows], r.d[rows])
 
     def _facing_from(self, feet, r: _Rays) -> np.ndarray:
         dirs = []
@@ -655,7 +636,7 @@ class Associate:
             rows = [i for i in rows if np.isfinite(r.cuff_d[i, 0])]
             if len(rows) < 2:
                 continue
-            ankle = _lsq_point(r.o[rows], r.cuff_d[rows])
+            ankle = least_squares_point(r.o[rows], r.cuff_d[rows])
             h = (X - ankle)[:2]
             if np.linalg.norm(h) > 0.02:
                 dirs.append(h / np.linalg.norm(h))
@@ -1037,43 +1018,6 @@ def _swap(out_uv, out_cnt, cuv, ccnt, points4, a, b, ca, cb) -> None:
     cuv[:, [ca, cb]] = cuv[:, [cb, ca]]
     ccnt[:, [ca, cb]] = ccnt[:, [cb, ca]]
     points4[[ca, cb]] = points4[[cb, ca]]
-
-
-def _lsq_point(O: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """geometry.rays.least_squares_point for a few finite rays with unit weights: (J, 3)
-    origins and directions → (3,) m, NaN when the rays do not fix a point (the same
-    normal equations and the same parallel test, solved by Cramer's rule in floats: for
-    J <= C rays numpy's and LAPACK's per-call costs are the whole cost)."""
-    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
-    n = 0
-    for (ox, oy, oz), (dx, dy, dz) in zip(O.tolist(), D.tolist()):
-        s = math.sqrt(dx * dx + dy * dy + dz * dz)
-        ux, uy, uz = dx / s, dy / s, dz / s
-        uo = ux * ox + uy * oy + uz * oz
-        a00 += 1.0 - ux * ux
-        a11 += 1.0 - uy * uy
-        a22 += 1.0 - uz * uz
-        a01 -= ux * uy
-        a02 -= ux * uz
-        a12 -= uy * uz
-        b0 += ox - ux * uo
-        b1 += oy - uy * uo
-        b2 += oz - uz * uo
-        n += 1
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    if not det > _PARALLEL_SIN2 * float(n) ** 3:
-        return np.full(3, np.nan)
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    return np.array([
-        (c00 * b0 + c01 * b1 + c02 * b2) / det,
-        (c01 * b0 + c11 * b1 + c12 * b2) / det,
-        (c02 * b0 + c12 * b1 + c22 * b2) / det,
-    ])
 
 
 def _distances(P: np.ndarray, cuv: np.ndarray) -> np.ndarray:

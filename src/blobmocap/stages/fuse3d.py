@@ -55,6 +55,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from blobmocap.calib.rig import Rig
 from blobmocap.conventions import US_PER_S
 from blobmocap.geometry.camera import Camera
 from blobmocap.geometry.rays import least_squares_point, pairwise_ray_closest, reliability
@@ -163,16 +164,19 @@ class Fuse3D:
         self.jumps = 0
 
     # -- stage contract ---------------------------------------------------------
-    def open(self, cameras: Iterable[Camera], config: Fuse3DConfig | None = None) -> "Fuse3D":
-        """Take the calibrated cameras (a :class:`~blobmocap.calib.rig.Rig` or a sequence of
-        :class:`Camera`, index c = axis 0 of camera-first arrays) and the config. Returns
-        ``self``."""
-        cams = tuple(cameras)
-        if not cams:
-            raise ValueError("Fuse3D.open: expected at least one camera, got none")
-        for i, cam in enumerate(cams):
-            if not isinstance(cam, Camera):
-                raise ValueError(f"Fuse3D.open: camera {i} expected a Camera, got {type(cam).__name__}")
+    def open(self, rig: Rig | Iterable[Camera], config: Fuse3DConfig | None = None) -> "Fuse3D":
+        """Take the calibrated cameras (a :class:`~blobmocap.calib.rig.Rig`, or a sequence of
+        :class:`Camera` made into one; index c = axis 0 of camera-first arrays) and the
+        config. Returns ``self``."""
+        if not isinstance(rig, Rig):
+            cams = tuple(rig)
+            if not cams:
+                raise ValueError("Fuse3D.open: expected at least one camera, got none")
+            for i, cam in enumerate(cams):
+                if not isinstance(cam, Camera):
+                    raise ValueError(f"Fuse3D.open: camera {i} expected a Camera, got {type(cam).__name__}")
+            rig = Rig(cams)
+        cams = rig.cameras
         config = Fuse3DConfig() if config is None else config
         if not isinstance(config, Fuse3DConfig):
             raise ValueError(f"Fuse3D.open: config expected a Fuse3DConfig, got {type(config).__name__}")
@@ -182,18 +186,20 @@ class Fuse3D:
                 f"Fuse3D.open: selection 'consensus' handles at most {MAX_CONSENSUS_CAMERAS} cameras, "
                 f"got {C}; use selection='fallback'"
             )
+        self._rig = rig
         self._cameras = cams
-        self._names = tuple(cam.name for cam in cams)
+        self._names = rig.names
         self.config = config
-        # Per-camera constants, stacked camera-first, so that process() does no per-camera
-        # work beyond the undistortion.
-        self._centers = np.stack([cam.center for cam in cams])  # (C, 3) m, world
-        self._R = np.stack([cam.R for cam in cams])  # (C, 3, 3) cam_from_world
+        # The rig's camera-first arrays, and what process() derives from them, computed
+        # once here, so that it does no per-camera work beyond the undistortion.
+        a = rig.arrays()
+        self._centers = a.centres  # (C, 3) m, world
+        self._R = a.R  # (C, 3, 3) cam_from_world
         self._R_T = self._R.transpose(0, 2, 1).copy()
-        self._t = np.stack([cam.t for cam in cams])[:, None, :]  # (C, 1, 3) m
-        self._f_T = np.stack([cam.K[:2, :2].T for cam in cams])  # (C, 2, 2) px, transposed
-        self._principal = np.stack([cam.K[:2, 2] for cam in cams])[:, None, :]  # (C, 1, 2) px
-        self._intrinsics = tuple((cam.K, cam.dist) for cam in cams)
+        self._t = a.t[:, None, :]  # (C, 1, 3) m
+        self._f_T = a.K[:, :2, :2].transpose(0, 2, 1).copy()  # (C, 2, 2) px, transposed
+        self._principal = a.K[:, None, :2, 2]  # (C, 1, 2) px
+        self._intrinsics = tuple(zip(a.K, a.dist))  # per camera: K (3, 3), dist (5,)
         # Every subset of >= 2 views as (S, C) membership rows (for "consensus").
         members = (np.arange(1 << C)[:, None] >> np.arange(C)) & 1 == 1
         self._subsets = members[members.sum(axis=1) >= 2]
