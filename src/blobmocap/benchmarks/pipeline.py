@@ -364,6 +364,13 @@ class _Merged:
 
         return {k: round(float(np.median(v)), 4) for k, v in self.stage_ms.items() if v}
 
+    def stage_tails(self) -> dict:
+        """Per node: p95 and max ms (a slow call is what a latency's tail is made of)."""
+        import numpy as np  # noqa: PLC0415
+
+        return {k: {"p95": round(float(np.percentile(v, 95)), 4), "max": round(float(np.max(v)), 4)}
+                for k, v in self.stage_ms.items() if v}
+
 
 def _live_config(source: str, *, paced: bool, loops: int, max_frames: int | None, workers: int | None):
     from blobmocap.runtime.live import LiveConfig  # noqa: PLC0415
@@ -439,6 +446,7 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
             # queueing in a lossless run, not the live latency: for reference only
             "latency_ms": un.latency(),
             "stage_ms_median": un_stages,
+            "stage_ms_tail": un.stage_tails(),
             "ceilings": _ceilings(un_stages, cameras, workers),
             "cpu": cpu_report(un.cpu),
         },
@@ -448,6 +456,7 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
             "dropped_fraction": round(pa.dropped / max(1, pa.dropped + pa.frame_sets), 4),
             "late_views": pa.late_views, "stale_views": pa.stale_views, "worker_restarts": pa.worker_restarts,
             "setup_s": round(pa.wall_s - pa.seconds, 2), "stage_ms_median": pa_stages,
+            "stage_ms_tail": pa.stage_tails(),
             "cpu": cpu_report(pa.cpu),
         },
         "warnings": un.warnings + [w for w in pa.warnings if w not in un.warnings],
