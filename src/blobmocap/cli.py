@@ -299,13 +299,15 @@ def _add_render(sub) -> None:
     p.add_argument("session", type=Path, help="processed session folder (output/joints3d.csv)")
     p.add_argument("--view", default="30,20,4.5", metavar="AZ,EL,DIST",
                    help="avatar viewpoint around the subject's mean pelvis: azimuth from +x towards +y and "
-                        "elevation in degrees, distance in metres (default: 30,20,4.5)")
+                        "elevation in degrees, distance in metres; --view=-60,20,4.5 for a negative azimuth "
+                        "(default: 30,20,4.5)")
     p.add_argument("--size", default="960x540", metavar="WxH", help="avatar.mp4 size, even pixels (default: 960x540)")
     p.add_argument("--fov", type=_positive_float, default=50.0,
                    help="avatar camera's horizontal field of view, degrees (default: 50)")
     ball = p.add_mutually_exclusive_group()
     ball.add_argument("--ball", default=None, metavar="X,Y,Z",
-                      help="start the ball at rest here, m world (default: in front of the session's hardest kick)")
+                      help="start the ball at rest here, m world; --ball=-1,0,0.11 for a negative x "
+                           "(default: in front of the session's hardest kick)")
     ball.add_argument("--no-ball", action="store_true", help="no ball")
     p.add_argument("--camera", action="append", default=[], metavar="NAME",
                    help="write the overlay of this calibrated camera only; repeat for more (default: every camera "
@@ -322,8 +324,10 @@ def _run_render(args) -> int:
 
     if args.no_avatar and args.no_overlay:
         raise InputError("--no-avatar --no-overlay", "nothing to render")
+    if not 1.0 <= args.fov <= 170.0:
+        raise InputError("--fov", f"expected 1 to 170 degrees, got {args.fov}")
     cfg = RenderConfig(
-        view=parse_view(args.view), size=parse_size(args.size), fov_deg=min(args.fov, 170.0), ball=not args.no_ball,
+        view=parse_view(args.view), size=parse_size(args.size), fov_deg=args.fov, ball=not args.no_ball,
         ball_at=None if args.ball is None else parse_xyz(args.ball), avatar=not args.no_avatar,
         overlays=not args.no_overlay, cameras=tuple(args.camera) or None, max_frames=args.max_frames,
         progress=not args.quiet,

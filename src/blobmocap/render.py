@@ -321,13 +321,16 @@ def _sphere(img: np.ndarray, c: np.ndarray, r_px: float, colour, *, outline=True
 
 
 def _caption(img: np.ndarray, lines: list[str], *, bottom: bool = False) -> None:
-    """Lines of text at the top left (or the bottom left), white on a dark outline."""
+    """Lines of text at the top left (or the bottom left), white on a darkened band (an
+    outline drawn with a thicker putText would not line up: its glyphs advance further)."""
     scale = max(0.45, img.shape[0] / 1000.0)
     step = int(round(24 * scale / 0.5))
     y0 = img.shape[0] - 10 - step * (len(lines) - 1) if bottom else int(round(22 * scale / 0.5))
     for i, text in enumerate(lines):
         p = (10, y0 + i * step)
-        cv2.putText(img, text, p, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        band = img[max(0, p[1] - th - 4):min(img.shape[0], p[1] + base + 3), max(0, p[0] - 5):min(img.shape[1], p[0] + tw + 5)]
+        band[:] = (band * 0.4).astype(np.uint8)
         cv2.putText(img, text, p, cv2.FONT_HERSHEY_SIMPLEX, scale, (235, 235, 235), 1, cv2.LINE_AA)
 
 
