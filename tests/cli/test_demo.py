@@ -1,16 +1,40 @@
-"""`blobmocap demo` (what `make demo` runs) renders the shipped clip and captures it back."""
+"""`blobmocap demo` (what `make demo` runs): the shipped CMU kick rendered once, captured
+live through the pipeline with the viewer served, the ball kicked, the accuracy printed;
+a second run reuses the session."""
 
 from __future__ import annotations
 
+import re
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
-from blobmocap.cli import main
+import pytest
 
 
-def test_demo_renders_and_processes(tmp_path: Path, capsys) -> None:
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_demo_captures_the_kick_live_and_prints_its_accuracy(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--seconds", "0.5", "--quiet"]) == 0
-    text = capsys.readouterr().out
-    assert "captured the motion back" in text
-    for rel in ("calibration.toml", "videos/cam0.mp4", "truth/joints3d.csv", "output/joints3d.csv", "output/motion.bvh", "output/overlay/cam0.png"):
+    cmd = [sys.executable, "-m", "blobmocap.cli", "demo", "--out", str(out), "--headless", "--port",
+           str(_free_port()), "--quiet"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "Traceback" not in p.stderr
+    for rel in ("calibration.toml", "videos/cam0.mp4", "truth/joints3d.csv", "output/joints3d.csv",
+                "output/motion.bvh", "output/motion.c3d", "output/summary.json"):
         assert (out / rel).exists(), rel
+    m = re.search(r"MPJPE (\d+\.\d) cm", p.stdout)
+    assert m and float(m.group(1)) < 10.0, p.stdout
+    hits = re.search(r"ball touched on (\d+) frame", p.stdout)
+    assert hits and int(hits.group(1)) >= 1, p.stdout  # the kick lands
+    assert "rendered 150 frames" in p.stderr
+    # a second run reuses the rendered session
+    p2 = subprocess.run(cmd[:-1] + ["--quiet"], capture_output=True, text=True, timeout=600)
+    assert p2.returncode == 0 and "reusing the session" in p2.stderr, p2.stderr[-2000:]
