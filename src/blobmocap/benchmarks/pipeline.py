@@ -83,7 +83,8 @@ CLIP_NAME = "cmu_131_01_walk_30fps.bvh"
 RENDER_MARK = "bench-render.json"
 #: The rig the fusion peer runs on (issue 12: "the same rig as the 4-camera session").
 PEER_CAMERAS = 4
-HEAD_NODES = ("associate", "fuse3d", "predict", "blob_rules", "pose", "smooth")
+#: The camera chain's node in LiveStats.stage_ms (in the workers); every other node is the head's.
+CAMERA_NODES = ("track2d",)
 
 
 @dataclass(frozen=True)
@@ -407,7 +408,7 @@ def measure(root: Path, source: str, frame_sets: int, *, paced: bool, workers: i
 
 def _ceilings(stages: dict, cameras: int, workers: int) -> dict:
     """frame-sets/s the per-stage medians allow: the head alone, the workers alone."""
-    head = sum(stages.get(k, 0.0) for k in HEAD_NODES)
+    head = sum(v for k, v in stages.items() if k not in CAMERA_NODES)
     track = stages.get("track2d")
     return {
         "head_ms": round(head, 4),
