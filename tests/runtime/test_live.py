@@ -213,8 +213,9 @@ def test_a_live_camera_that_fails_is_warned_about_and_the_others_go_on(session, 
     runner = LiveRunner(root, LiveConfig(devices=devices, smooth=True, publish=None, status=False, max_frames=15))
     summary = runner.run()
     assert runner.stats.frame_sets == 15
-    lost = [w for w in summary.warnings if "camera lost" in w]
-    assert len(lost) == 1 and names[1] in lost[0]
+    # (camera 0's file, read as a device, ends and is reopened: it may be "lost" too)
+    lost = [w for w in summary.warnings if "camera lost" in w and w.startswith(names[1])]
+    assert len(lost) == 1
     _, b2 = read_csv(root / "output" / "blobs2d.csv")
     assert len(b2) >= 15
 

@@ -237,7 +237,8 @@ def _make_source(inputs, cfg: LiveConfig, c: int, start_frame: int):
     return FileSource(path, cam.name, fps, realtime=cfg.realtime, start_frame=start_frame)
 
 
-def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings, shared: _Shared, conn) -> None:
+def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings, shared: _Shared, conn,
+            credits=None) -> None:
     """One worker process: the camera chains of ``plan.cameras``, until its sources end or
     the run stops. Messages to the head: ("ready", wid); ("view", c, frame, t_us, tracked,
     track_ms, connected, read_us, skipped) per frame and camera; ("end", c, reason) when a
@@ -277,9 +278,12 @@ def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings,
                     if text not in warned:
                         warned.add(text)
                         conn.send(("warn", text))
-                if cfg.lossless:
-                    while got.frame - shared.head_done.value > cfg.max_ahead and not shared.stop.is_set():
-                        time.sleep(0.0002)
+                if credits is not None and c == active[0]:
+                    # lossless: one credit per frame (the head returns one per frame-set it
+                    # finished), so this worker runs at most max_ahead frames ahead
+                    while not credits.acquire(timeout=0.1):
+                        if shared.stop.is_set():
+                            return
                 image = got.image
                 if image is not None and image.shape == shared.images[c].shape[1:]:
                     slot = shared.images[c][got.frame % shared.slots]
@@ -360,6 +364,7 @@ class LiveRunner:
         self.shared = _Shared(rig, cfg.ring_slots, self.ctx)
         self.workers: list = [None] * n_workers
         self.conns: list = [None] * n_workers
+        self.credits: list = [None] * n_workers
         self.last_frame = {c: -1 for c in self.cams}  # the last frame each camera sent
         self.active = set(self.cams)
         self.connected = {c: True for c in self.cams}
@@ -415,8 +420,10 @@ class LiveRunner:
     def _start_worker(self, w: int, start_frames: tuple[int, ...]) -> None:
         recv, send = self.ctx.Pipe(duplex=False)
         plan = _WorkerPlan(w, self.groups[w], start_frames)
+        credits = self.ctx.Semaphore(self.cfg.max_ahead) if self.cfg.lossless else None
+        self.credits[w] = credits
         proc = self.ctx.Process(target=_worker, name=f"blobmocap-cameras-{w}",
-                                args=(plan, self.inputs, self.cfg, self.settings, self.shared, send),
+                                args=(plan, self.inputs, self.cfg, self.settings, self.shared, send, credits),
                                 daemon=True)
         proc.start()
         send.close()
@@ -442,7 +449,17 @@ class LiveRunner:
     def run(self) -> RunSummary:
         """Run until the end of input, ``max_frames``, or SIGINT / SIGTERM."""
         t_setup = time.perf_counter()
-        self._open()
+        try:
+            self._open()
+        except BaseException:
+            # nothing ran: give back what was made (shared memory, sockets, the viewer)
+            for name in ("publisher", "viewer", "vmc"):
+                res = getattr(self, name, None)
+                if res is not None:
+                    (res.stop if name == "viewer" else res.close)()
+            if getattr(self, "shared", None) is not None:
+                self.shared.close()
+            raise
         stop = {"signal": None}
 
         def on_signal(signum, _frame):
@@ -528,6 +545,8 @@ class LiveRunner:
                         self.stats.dropped += 1
                     ready = ready[-1:]
                 for f in ready:
+                    if cfg.max_frames is not None and self.stats.frame_sets >= cfg.max_frames:
+                        break
                     entry = pending.pop(f)
                     self._process(f, entry)
                     done = f
@@ -623,6 +642,9 @@ class LiveRunner:
         nxt = self.head.expectation
         self.shared.put_priors(nxt.frame, nxt.priors)
         self.shared.head_done.value = frame
+        for credits in self.credits:
+            if credits is not None:
+                credits.release()
         for fl in out.perceived.flags + out.flags:
             self.summary.count(fl.split(":")[0])
         if self.writers is not None:
