@@ -547,3 +547,267 @@ def test_other_settings_use_the_numpy_path(rig4) -> None:
         assert Fuse3D().open(rig4, Fuse3DConfig(**cfg))._kernel is None
     with pytest.raises(ValueError, match="Fuse3DConfig.kernel"):
         Fuse3DConfig(kernel="cuda")
+
+
+# -- the consensus for many cameras: the clique search against the enumeration -----------
+#
+# _fuse_kernels.consensus_pick (the kernel, for every C) and fuse3d._consensus_pick (the
+# numpy path above SUBSET_TABLE_MAX_CAMERAS cameras) search the maximal cliques of the
+# agreement graph instead of scoring all 2^C subsets. exhaustive_pick below is the
+# enumeration they replace (the old kernel's loop: every subset of >= 2 views in bitmask
+# order, consistent when every ordered pair agrees, first of equals wins), with the same
+# arithmetic for the score, so picks and scores must be equal bit for bit.
+
+
+def exhaustive_pick(adj, r, tb_sum, off, tie_scale):
+    """(pick, score) by enumerating every subset: adj C ints (the agreement bits), r C
+    floats, tb_sum the (S,) table of ΣR/C or None (summed in camera order, over C), off C
+    floats or None (no ``near``)."""
+    C = len(adj)
+    masks = np.arange(1 << C)
+    members = (masks[:, None] >> np.arange(C)) & 1 == 1
+    closed = np.array([a | (1 << i) for i, a in enumerate(adj)], dtype=np.int64)
+    consistent = np.all(~members | ((closed[None, :] & masks[:, None]) == masks[:, None]), axis=1)
+    pick, pick_score, s = 0, -np.inf, -1
+    for m in range(1 << C):
+        size = int(members[m].sum())
+        if size < 2:
+            continue
+        s += 1
+        if not consistent[m]:
+            continue  # scores -1
+        if tb_sum is not None:
+            frac = float(tb_sum[s])
+        else:
+            total = 0.0
+            for a in range(C):
+                if m >> a & 1:
+                    total += r[a]
+            frac = total / C
+        if off is None:
+            score = size + frac
+        else:
+            total = 0.0
+            for a in range(C):
+                if m >> a & 1:
+                    total += off[a]
+            score = size + (0.5 * frac + 0.5 / (1.0 + (total / size) / tie_scale))
+        if score > pick_score:
+            pick, pick_score = m, score
+    return (pick, pick_score) if pick_score > 0 else (0, pick_score)
+
+
+def random_agreement(rng, C: int):
+    """A random agreement graph (C ints, symmetric, among candidates only) and R (C floats,
+    0 for some views; often tied: dyadic values, or eq. 3 of repeated counts), in one of
+    three shapes: a large clique plus outliers (a real frame), dense or sparse random.
+    Some R exceed 1, where a smaller clique of larger R can win."""
+    kind = rng.integers(5)
+    if kind == 0:
+        r = rng.choice([0.25, 0.5, 0.75], size=C)  # exact sums: ties in exact arithmetic
+    elif kind == 1:
+        r = reliability(rng.choice([0, 30, 100, 400, 900], size=C), N_MIN)
+    elif kind == 2:  # weights beyond eq. 3's [0, 1) (process_stacked takes any): the size
+        r = rng.choice([0.3, 0.6, 1.5 * C], size=C)  # no longer dominates, no branch is cut
+    else:
+        r = rng.uniform(0.01, 0.99, size=C)
+    r[rng.random(C) < 0.15] = 0.0  # no candidate
+    shape = rng.integers(3)
+    if shape == 0:
+        inlier = rng.random(C) < 0.75
+        edge = (inlier[:, None] & inlier[None, :]) | (rng.random((C, C)) < 0.15)
+        edge &= rng.random((C, C)) > 0.03  # a few inlier pairs fail
+    else:
+        edge = rng.random((C, C)) < (0.8 if shape == 1 else 0.35)
+    edge = np.triu(edge, 1)
+    edge = edge | edge.T
+    cand = r > 0
+    edge &= cand[:, None] & cand[None, :]
+    adj = [int(sum(1 << e for e in np.flatnonzero(edge[a]))) for a in range(C)]
+    return adj, r.tolist()
+
+
+@pytest.mark.parametrize("C", range(3, 13))
+def test_clique_search_picks_what_the_enumeration_picks(C) -> None:
+    """Random agreement graphs and reliabilities: the kernel's consensus_pick (with the
+    numpy subset table for C <= 10, as Fuse3D gives it, and without) and the numpy path's
+    _consensus_pick give the enumeration's pick and score exactly, with and without
+    ``near`` (the offsets often tied too); exact ties of the best score occur and go to the
+    smallest bitmask; with R > 1 (where the size does not dominate and no branch is cut)
+    a smaller clique can win, and does so alike."""
+    from blobmocap.stages import _fuse_kernels
+    from blobmocap.stages.fuse3d import SUBSET_TABLE_MAX_CAMERAS, _consensus_pick
+
+    rng = np.random.default_rng(100 + C)
+    tie_scale = 0.05
+    members = (np.arange(1 << C)[:, None] >> np.arange(C)) & 1 == 1
+    subsets = members[members.sum(axis=1) >= 2]
+    ties = picked = 0
+    n = 150 if C <= 6 else 60 if C <= 10 else 25
+    for _ in range(n):
+        adj, r = random_agreement(rng, C)
+        r_bc = np.where(np.array(r) > 0, r, -1.0)  # as Fuse3D hands R to the kernel
+        offs = rng.choice([0.01, 0.02, 0.04], size=C) if rng.random() < 0.5 else rng.uniform(0, 0.3, size=C)
+        for off in (None, offs.tolist()):
+            want = exhaustive_pick(adj, r, None, off, tie_scale)
+            has_near = off is not None
+            off_arr = np.zeros(C) if off is None else np.array(off)
+            got = _fuse_kernels.consensus_pick(np.array(adj, np.int64), r_bc, np.zeros(0), off_arr, has_near,
+                                               tie_scale)
+            assert (int(got[0]), float(got[1])) == want, (adj, r, off)
+            assert _consensus_pick(adj, r_bc.tolist(), off, tie_scale) == want
+            if C <= SUBSET_TABLE_MAX_CAMERAS:  # the table Fuse3D builds, numpy's product
+                table = r_bc @ (subsets.T / C)
+                want_t = exhaustive_pick(adj, r, table, off, tie_scale)
+                got_t = _fuse_kernels.consensus_pick(np.array(adj, np.int64), r_bc, table, off_arr, has_near,
+                                                     tie_scale)
+                assert (int(got_t[0]), float(got_t[1])) == want_t
+            picked += want[0] != 0
+            # ties: another consistent subset with the best score (the enumeration's
+            # first of equals decides)
+            if want[0]:
+                best_size = bin(want[0]).count("1")
+                for m in range(1 << C):
+                    if m != want[0] and bin(m).count("1") == best_size and all(
+                            (adj[a] | 1 << a) & m == m for a in range(C) if m >> a & 1):
+                        frac = sum(r[a] for a in range(C) if m >> a & 1) / C
+                        if off is None and abs(best_size + frac - want[1]) < 1e-12:
+                            ties += 1
+                            break
+    assert picked > n // 2
+    assert ties > 0
+    # R beyond 1: views 1.. C-1 agree pairwise, view 0 (R = C²) with view 1 only; the pair
+    # {0, 1} outscores the larger clique
+    full = (1 << C) - 2
+    adj = [0b10] + [full & ~(1 << a) | (1 if a == 1 else 0) for a in range(1, C)]
+    r = [float(C * C)] + [0.5] * (C - 1)
+    want = exhaustive_pick(adj, r, None, None, tie_scale)
+    assert want[0] == 0b11
+    assert _consensus_pick(adj, r, None, tie_scale) == want
+    got = _fuse_kernels.consensus_pick(np.array(adj, np.int64), np.array(r), np.zeros(0), np.zeros(C), False, tie_scale)
+    assert (int(got[0]), float(got[1])) == want
+
+
+def test_clique_search_with_64_views() -> None:
+    """Bit 63 (the sign bit of int64) works: 64 views, every pair agreeing except with
+    the outliers; the pick is the inliers in both implementations, as int64 and as a
+    Python int."""
+    from blobmocap.stages import _fuse_kernels
+    from blobmocap.stages.fuse3d import _consensus_pick
+
+    rng = np.random.default_rng(64)
+    C = 64
+    inlier = np.ones(C, dtype=bool)
+    inlier[[3, 40]] = False
+    edge = inlier[:, None] & inlier[None, :] & ~np.eye(C, dtype=bool)
+    edge[3, 40] = edge[40, 3] = True  # the outliers agree with each other only
+    adj = [int(sum(1 << e for e in np.flatnonzero(edge[a]))) for a in range(C)]
+    r = rng.uniform(0.1, 0.9, size=C)
+    want = sum(1 << c for c in range(C) if inlier[c])
+    pick, score = _consensus_pick(adj, r.tolist(), None, 0.05)
+    assert pick == want and score == 62 + sum(r[c] for c in range(C) if inlier[c]) / C
+    adj64 = np.array([a - (1 << 64) if a >= 1 << 63 else a for a in adj], dtype=np.int64)
+    got, got_score = _fuse_kernels.consensus_pick(adj64, r, np.zeros(0), np.zeros(C), False, 0.05)
+    assert int(got) == want - (1 << 64) and got_score == score  # the same bits in an int64
+
+
+def make_rig(n_cams: int, radius: float = 3.5):
+    """``n_cams`` cameras like conftest's make_rig4 (640x480, f ≈ 600 px, mild and slightly
+    different distortion, looking at (0, 0, 1) m), evenly on a circle, at 2.2 m and 1.2 m
+    height in turn."""
+    from blobmocap.calib.rig import Rig
+    from blobmocap.geometry.camera import Camera, look_at
+    from blobmocap.types import ImageSize
+
+    size = ImageSize(height=480, width=640)
+    cams = []
+    for i in range(n_cams):
+        angle = np.deg2rad(45.0 + 360.0 * i / n_cams)
+        centre = np.array([radius * np.cos(angle), radius * np.sin(angle), 2.2 if i % 2 == 0 else 1.2])
+        R, t = look_at(centre, np.array([0.0, 0.0, 1.0]))
+        f = 600.0 + 4.0 * (i % 4)
+        K = np.array([[f, 0.0, 319.5 + i % 4], [0.0, f * 1.001, 239.5 - i % 4], [0.0, 0.0, 1.0]])
+        dist = np.array([-0.08 + 0.01 * (i % 4), 0.02, 4e-4, -3e-4, -0.002 * (i % 4)])
+        cams.append(Camera(f"cam_{i}", size, K, dist, R, t))
+    return Rig(tuple(cams))
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_sixteen_cameras_fuse_with_outlier_views(method, kernel) -> None:
+    """16 cameras (the studios' rigs; the consensus searched as cliques, no 2^16 table):
+    exact centroids give the points, with the hands swapped in two cameras (one of them
+    the most reliable), and the torso's centroid elsewhere in a third; those views are
+    left out."""
+    from blobmocap.stages.fuse3d import MAX_CAMERAS
+
+    rig = make_rig(16)
+    counts = np.full((16, 6), 400)
+    counts[5] = 900  # camera 5 is the most reliable view of every blob
+    views = swap_hands(swap_hands(views_of(rig, XYZ_ASYM, counts=counts), 5), 11)
+    uv = views[8].uv.copy()
+    uv[0] += [40.0, -25.0]
+    views[8] = replace(views[8], uv=uv)
+    stage = Fuse3D().open(rig, Fuse3DConfig(method=method, kernel=kernel))
+    assert stage._subsets is None and (stage._kernel is not None) == (kernel == "numba")
+    out = stage.process(views)
+    np.testing.assert_allclose(out.xyz, XYZ_ASYM, atol=1e-6)
+    np.testing.assert_array_equal(out.views, [15, 16, 14, 14, 16, 16])
+    assert not stage.last_used[[LH, RH]][:, [5, 11]].any() and not stage.last_used[0, 8]
+    all16 = (1 << 16) - 1
+    np.testing.assert_array_equal(stage.last_mask, [all16 & ~(1 << 8), all16, all16 & ~(1 << 5 | 1 << 11),
+                                                    all16 & ~(1 << 5 | 1 << 11), all16, all16])
+    np.testing.assert_array_equal(stage.last_fallback, [False, False, True, True, False, False])
+    # 64 cameras at most (one bit each of last_mask)
+    Fuse3D().open(make_rig(MAX_CAMERAS, radius=6.0), Fuse3DConfig(kernel=kernel))
+    with pytest.raises(ValueError, match="at most 64 cameras"):
+        Fuse3D().open(make_rig(MAX_CAMERAS + 1, radius=6.0))
+
+
+@pytest.mark.parametrize("n_cams", [8, 10, 11, 16])
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_agrees_with_numpy_on_large_rigs(n_cams, seed) -> None:
+    """As test_kernel_agrees_with_numpy on 8 and 10 (the kernel's clique search against the
+    numpy path's enumeration), 11 and 16 cameras (both search cliques), with ``near``."""
+    rng = np.random.default_rng(1000 * n_cams + seed)
+    rig = random_rig(rng, n_cams)
+    fast = Fuse3D().open(rig, Fuse3DConfig(kernel="numba"))
+    ref = Fuse3D().open(rig, Fuse3DConfig(kernel="numpy"))
+    assert (ref._subsets is None) == (n_cams > 10)
+    near = None
+    fused = 0
+    for views in random_frames(rng, rig, 12, int(rng.integers(4, 11))):
+        a, b = fast.process(views, near=near), ref.process(views, near=near)
+        assert_same_fusion(fast, ref, a, b)
+        fused += int((b.views > 0).sum())
+        near = b.xyz + rng.normal(scale=0.05, size=b.xyz.shape)
+        near[rng.random(len(near)) < 0.3] = np.nan
+    assert fused > 0
+
+
+def test_sixteen_camera_fuse_time(capsys) -> None:
+    """Timing sanity: 16 cameras, 10 points per frame with noise and outliers, the numba
+    path; the per-frame time (undistortion included) is printed (pytest -s). The bound
+    is loose (shared machines); measured about 0.1 ms."""
+    import time
+
+    rng = np.random.default_rng(16)
+    rig = make_rig(16)
+    stage = Fuse3D().open(rig)
+    xyz = rng.uniform([-0.5, -0.5, 0.2], [0.5, 0.5, 1.8], size=(10, 3))
+    frames = []
+    for frame in range(50):
+        views = views_of(rig, xyz + 0.002 * frame, frame=frame, noise_px=0.5, rng=rng)
+        for c in rng.choice(16, 3, replace=False):  # outliers in 3 views
+            uv = views[c].uv.copy()
+            uv[rng.integers(10)] = rng.uniform([0, 0], [640, 480])
+            views[c] = replace(views[c], uv=uv)
+        frames.append(views)
+    stage.process(frames[0])
+    t0 = time.perf_counter()
+    for views in frames:
+        out = stage.process(views)
+    per_frame = (time.perf_counter() - t0) / len(frames)
+    assert (out.views >= 12).all()
+    with capsys.disabled():
+        print(f"\nFuse3D 16 cameras, 10 points: {per_frame * 1e3:.3f} ms per frame (numba)")
+    assert per_frame < 0.02

@@ -3,7 +3,9 @@ selection and eq. 4 in one compiled call, instead of some forty numpy calls on a
 a few dozen numbers (where numpy's per-call overhead is the whole cost).
 
 ``fuse_consensus`` covers Fuse3D's default settings: the "consensus" view selection with
-the epipolar test (closest distance and "in front of both cameras"), the "eq4"
+the epipolar test (closest distance and "in front of both cameras"; the best consistent
+subset found among the maximal cliques of the agreement graph, ``consensus_pick``, for
+any number of cameras up to 64), the "eq4"
 integration, fewer than ``min_views`` rays holding the previous position, the jump gate,
 the number of rays and the camera bitmask of each fused point; ``method`` "eq4" or
 "lsq". Other settings (``selection`` "seed" / "fallback", the pixel test) keep the numpy
@@ -13,9 +15,10 @@ Fuse3D.process), so the rays start from the same numbers in both paths.
 
 It follows the numpy path of Fuse3D (``Fuse3DConfig(kernel="numpy")``, the reference)
 operation by operation: the same formulas of rays.pairwise_ray_closest, the same
-first-of-equals argmax on ties, the subsets of >= 2 views in the same order (by bitmask),
-and the subsets' summed reliabilities from the caller (numpy's own matrix product, so
-that exact ties are broken alike). What may differ is the last bit of the geometry (numpy's
+first-of-equals argmax on ties, the consensus' pick of the numpy path's enumeration of
+every subset in bitmask order (where it has one, C <= 10; the same clique search above
+that), and, up to 10 cameras, the subsets' summed reliabilities from the caller (numpy's
+own matrix product, so that exact ties are broken alike). What may differ is the last bit of the geometry (numpy's
 small matrix products go through BLAS, which fuses multiply-adds and orders sums by the
 shape; numba does not contract ``a * b + c`` without ``fastmath``), i.e. ~1e-16 m;
 tests/stages/test_fuse3d.py checks the two paths agree within 1e-9 m with the same
@@ -24,7 +27,9 @@ views, masks and held flags on random rigs, points, outliers and NaNs.
 Compilation: compiled on first use and cached in __pycache__ next to this file
 (``cache=True``; see ``stages._numba.jit`` for a read-only install); Fuse3D.open calls it once on a
 tiny input so that the first frame is not slow. Speed (one core): about 10 µs for 10
-blobs and 4 views, against about 0.3 ms for the numpy path's selection and integration.
+blobs and 4 views, against about 0.3 ms for the numpy path's selection and integration;
+about 30 µs for 8 views and 70 µs for 16 (the C² pairwise tests dominate; the clique
+search costs about a microsecond per blob).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import math
 
 import numpy as np
 
+from blobmocap.stages._numba import helper as _helper
 from blobmocap.stages._numba import jit as _jit
 
 #: sin² below which two rays are parallel: rays._PARALLEL_SIN2 (repeated here so that
@@ -78,6 +84,174 @@ def _least_squares(pick, u, centers):
     return X0, X1, X2
 
 
+@_helper
+def _popcount(x):
+    """The number of set bits of the int64 ``x`` (bit 63 included): the SWAR sum (int64
+    arithmetic wraps as uint64 would; the masks clear what ``>>`` shifts in)."""
+    x = x - ((x >> 1) & 0x5555555555555555)
+    x = (x & 0x3333333333333333) + ((x >> 2) & 0x3333333333333333)
+    x = (x + (x >> 4)) & 0x0F0F0F0F0F0F0F0F
+    return (x * 0x0101010101010101) >> 56
+
+
+@_helper
+def _clique_score(m, size, r_c, tb_sum, off, has_near, tie_scale):
+    """The consensus' score of the consistent subset ``m`` (bitmask, ``size`` views):
+    size + ΣR/C, or with ``near`` size + 0.5 ΣR/C + 0.5 / (1 + mean ray offset /
+    tie_scale). ΣR/C is ``tb_sum[s]`` where given (s: the index of m among the masks of
+    >= 2 bits in increasing order, m - h - 2 with h its highest bit), else the members'
+    R summed in camera order, over C; the mean offset the members' ``off`` summed in
+    camera order, over size."""
+    C = r_c.shape[0]
+    if tb_sum.shape[0] > 0:  # (a table only for few cameras: m > 0)
+        h = 0
+        while m >> (h + 1) != 0:
+            h += 1
+        frac = tb_sum[m - h - 2]
+    else:
+        total = 0.0
+        for a in range(C):
+            if (m >> a) & 1:
+                total += r_c[a]
+        frac = total / C
+    if has_near:
+        total = 0.0
+        for a in range(C):
+            if (m >> a) & 1:
+                total += off[a]
+        return size + (0.5 * frac + 0.5 / (1.0 + (total / size) / tie_scale))
+    return size + frac
+
+
+@_helper
+def _pivot(P, X, adj):
+    """Tomita's pivot: the view of P | X with the most neighbours in P (the first of
+    equals)."""
+    best = 0
+    best_n = -1
+    PX = P | X
+    for a in range(adj.shape[0]):
+        if (PX >> a) & 1:
+            n = _popcount(P & adj[a])
+            if n > best_n:
+                best = a
+                best_n = n
+    return best
+
+
+@_helper
+def _mask_before(a, b):
+    """Bitmask ``a`` comes before ``b`` in the enumeration's order (unsigned: bit 63,
+    the sign bit of int64, is the highest)."""
+    if (a < 0) != (b < 0):
+        return b < 0
+    return a < b
+
+
+@_jit
+def consensus_pick(adj, r_c, tb_sum, off, has_near, tie_scale):
+    """``_consensus_pick`` with its own stack (for tests and callers outside a kernel)."""
+    return _consensus_pick(adj, r_c, tb_sum, off, has_near, tie_scale, np.empty((5, adj.shape[0] + 1), np.int64))
+
+
+@_helper
+def _consensus_pick(adj, r_c, tb_sum, off, has_near, tie_scale, stack):
+    """The "consensus" view selection of one blob: ``(pick, score)``, the bitmask (int64)
+    of the consistent subset of >= 2 views of the highest score and that score (``pick``
+    0 and ``score`` -inf where no two views agree). The same pick and score as
+    enumerating every subset in bitmask order with first of equals winning (the numpy
+    path's ``Fuse3D._select`` for C <= 10; tests/stages/test_fuse3d.py checks it on random
+    graphs), without the 2^C loop.
+
+    adj : (C,) int64, the agreement graph: bit e of ``adj[a]`` set where views a != e are
+        both candidates and agree both ways (so a subset is consistent exactly when it is
+        a clique of it). C <= 64.
+    r_c : (C,) float64, R of the candidates (> 0). tb_sum : (S,) float64, ΣR/C of every
+        subset of >= 2 views in bitmask order (S = 2^C - C - 1), or empty: summed here
+        (see ``_clique_score``). off : (C,) float64, each ray's distance from ``near``;
+        has_near, tie_scale : the ``near`` tie-break (``fuse_consensus``). stack : (5, C + 1)
+        int64 scratch.
+
+    Why the maximal cliques suffice: adding a view to a consistent subset adds 1 to its
+    size and changes the fractional part by more than -0.5 (ΣR/C grows, the ``near``
+    term lies in (0, 0.5]), so every consistent subset scores below the maximal cliques
+    containing it, and the best subset is a maximal clique; among those of equal score
+    the smallest bitmask is the one the enumeration meets first. They are enumerated by
+    Bron–Kerbosch with (Tomita) pivoting on bitmasks, iteratively with an explicit stack
+    of at most C + 1 frames. Where the fractional part is below 1 for every subset (R < 1
+    as eq. 3 gives, with a margin for rounding), a larger clique always wins, so branches
+    that cannot reach the largest size found are cut (branch and bound).
+    """
+    C = adj.shape[0]
+    pick = np.int64(0)
+    pick_score = -np.inf
+    pick_size = 0
+    root = np.int64(0)
+    r_sum = 0.0
+    for a in range(C):
+        if adj[a] != 0:
+            root |= np.int64(1) << a
+            r_sum += r_c[a]
+    if root == 0:
+        return pick, pick_score
+    bound = r_sum / C
+    if has_near:
+        bound = 0.5 * bound + 0.5
+    prune = bound < 1.0 - 1e-9  # then a clique of k views scores below k + 1
+    # the stack: R (the clique so far), P (views that extend it), X (views already
+    # tried), Q (the views of P still to branch on: P less the pivot's neighbours), |R|
+    sR = stack[0]
+    sP = stack[1]
+    sX = stack[2]
+    sQ = stack[3]
+    sN = stack[4]
+    top = 0
+    sR[0] = 0
+    sP[0] = root
+    sX[0] = 0
+    sN[0] = 0
+    sQ[0] = root & ~adj[_pivot(root, np.int64(0), adj)]
+    while top >= 0:
+        q = sQ[top]
+        if q == 0:
+            top -= 1
+            continue
+        v = 0
+        while not (q >> v) & 1:
+            v += 1
+        bit = np.int64(1) << v
+        sQ[top] = q & ~bit
+        P = sP[top]
+        X = sX[top]
+        sP[top] = P & ~bit
+        sX[top] = X | bit
+        nR = sR[top] | bit
+        nP = P & adj[v]
+        nX = X & adj[v]
+        size = sN[top] + 1
+        if nP == 0:
+            if nX == 0 and size >= 2:  # a maximal clique
+                if prune and size < pick_size:
+                    continue
+                score = _clique_score(nR, size, r_c, tb_sum, off, has_near, tie_scale)
+                if score > pick_score or (score == pick_score and _mask_before(nR, pick)):
+                    pick = nR
+                    pick_score = score
+                    pick_size = size
+            continue
+        if prune and size + _popcount(nP) < pick_size:
+            continue
+        top += 1
+        sR[top] = nR
+        sP[top] = nP
+        sX[top] = nX
+        sN[top] = size
+        sQ[top] = nP & ~adj[_pivot(nP, nX, adj)]
+    if not pick_score > 0:
+        return np.int64(0), pick_score
+    return pick, pick_score
+
+
 @_jit
 def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar, min_views, gate, reach_per_us,
                    t_us, prev_xyz, fix_t_us, lsq, near, tie_scale):
@@ -91,7 +265,9 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
         order of their bitmasks), i.e. Fuse3D's ``r_bc @ _subset_mean``: computed by the
         caller with numpy so that sums equal in exact arithmetic (tied reliabilities are
         common: R comes from integer pixel counts) round as in the numpy path, and the
-        consensus breaks such ties the same way.
+        consensus breaks such ties the same way; or (B, 0) (more than
+        Fuse3D's SUBSET_TABLE_MAX_CAMERAS cameras, no table): each clique's R summed in
+        camera order here, as the numpy path does then.
     centers : (C, 3) m, camera centres; rot : (C, 3, 3) cam_from_world rotations.
     epipolar_m, use_epipolar : the epipolar distance test (off when use_epipolar is False).
     min_views : int, the least number of rays for a fused point.
@@ -131,6 +307,8 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
     T = np.empty((C, C))  # unit-ray parameter of a's point closest to line b
     t = np.empty((C, C))  # T in units of |d_a| (NaN for parallel pairs)
     agree_bits = np.zeros(C, np.int64)
+    adj = np.zeros(C, np.int64)  # the agreement graph: candidates agreeing both ways
+    stack = np.empty((5, C + 1), np.int64)  # the clique search's
     off = np.zeros(C)  # each ray's distance from the point's expected position (``near``)
 
     for b in range(B):
@@ -200,9 +378,10 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
         for c in range(1, C):
             if r_c[c] > r_c[best]:
                 best = c
-        # The subsets of >= 2 views in bitmask order; a subset is consistent when every
-        # ordered pair of it agrees; its score is size + ΣR/C, or with a position ``near``
-        # size + 0.5 ΣR/C + 0.5 / (1 + mean ray distance / tie_scale) (first of equals wins).
+        # The consensus: the consistent subset (every ordered pair agrees) of >= 2 views
+        # of the highest score, size + ΣR/C, or with a position ``near`` size + 0.5 ΣR/C
+        # + 0.5 / (1 + mean ray distance / tie_scale) (first of equals in bitmask order
+        # wins), found among the maximal cliques of the agreement graph (_consensus_pick).
         has_near = tie_scale > 0 and math.isfinite(near[b, 0]) and math.isfinite(near[b, 1]) \
             and math.isfinite(near[b, 2])
         if has_near:
@@ -216,35 +395,14 @@ def fuse_consensus(xy, r_bc, subset_sum, centers, rot, epipolar_m, use_epipolar,
                     off[c] = math.sqrt(off2) if off2 > 0 else 0.0
                 else:
                     off[c] = 0.0
-        pick = 0
-        pick_score = -np.inf
-        s = -1  # the subset's index in subset_sum
-        for m in range(1 << C):
-            size = 0
-            consistent = True
-            for a in range(C):
-                if (m >> a) & 1:
-                    size += 1
-                    if (agree_bits[a] | (1 << a)) & m != m:
-                        consistent = False
-            if size < 2:
-                continue
-            s += 1
-            if not consistent:
-                score = -1.0
-            elif has_near:
-                total = 0.0
-                for a in range(C):
-                    if (m >> a) & 1:
-                        total += off[a]
-                score = size + (0.5 * subset_sum[b, s] + 0.5 / (1.0 + (total / size) / tie_scale))
-            else:
-                score = size + subset_sum[b, s]
-            if score > pick_score:
-                pick = m
-                pick_score = score
-        if not pick_score > 0:
-            pick = 0
+        for a in range(C):
+            nb = 0
+            if r_c[a] > 0:
+                for e in range(C):
+                    if e != a and r_c[e] > 0 and (agree_bits[a] >> e) & 1 and (agree_bits[e] >> a) & 1:
+                        nb |= 1 << e
+            adj[a] = nb
+        pick, pick_score = _consensus_pick(adj, r_c, subset_sum[b], off, has_near, tie_scale, stack)
         # the reference: the most reliable selected ray (view 0 when none is)
         ref = 0
         ref_r = -1.0

@@ -20,6 +20,10 @@ Our choices beyond the seed, each marked **[our choice]** where it is made:
   larger regions. One hand before the other on a line of sight in two views makes one
   region there, larger than a hand, whose two rays meet 30 cm off both (Bandai
   wave-both-hands at ``--seed 2``).
+  The subsets are not enumerated (2^C of them; studios have 8 to 16 cameras): since the
+  size dominates the score, the best consistent subset is a maximal clique of the graph of
+  agreeing views, found by a Bron–Kerbosch search (any C up to 64, the same pick as the
+  enumeration, smallest bitmask of equals; ``_fuse_kernels.consensus_pick``).
   When the views agree it selects what the seed selects. Why it is the default: agreement
   with one reference ray is not transitive. Two cameras at equal height see both hands in
   one epipolar plane whenever the line between the hands is parallel to their baseline
@@ -47,6 +51,7 @@ Per-frame diagnostics are attributes of the stage (``last_used``, ``last_mask``,
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -68,8 +73,15 @@ _SELECTIONS: tuple[str, ...] = ("consensus", "fallback", "seed")
 #: The undistortion criterion of ``Camera.undistort`` (repeated here because process()
 #: calls cv2 directly: that wrapper's checks cost more than the 6-point undistortion).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
-#: "consensus" enumerates the 2^C view subsets; beyond this many cameras use "fallback".
-MAX_CONSENSUS_CAMERAS = 10
+#: The most cameras a stage takes: ``last_mask`` and the consensus' subsets are int64
+#: bitmasks, one bit per camera.
+MAX_CAMERAS = 64
+#: Up to this many cameras ``open`` tabulates the 2^C view subsets: the numpy path's
+#: consensus enumerates them all, and both paths take each subset's ΣR/C from one numpy
+#: product (so that sums equal in exact arithmetic round, and ties break, alike). Above
+#: it (2^C rows grow too large) both paths search the maximal cliques of the agreement
+#: graph and sum each clique's R in camera order (the same pick: see _consensus_pick).
+SUBSET_TABLE_MAX_CAMERAS = 10
 
 
 @dataclass(frozen=True)
@@ -181,11 +193,8 @@ class Fuse3D:
         if not isinstance(config, Fuse3DConfig):
             raise ValueError(f"Fuse3D.open: config expected a Fuse3DConfig, got {type(config).__name__}")
         C = len(cams)
-        if config.selection == "consensus" and C > MAX_CONSENSUS_CAMERAS:
-            raise ValueError(
-                f"Fuse3D.open: selection 'consensus' handles at most {MAX_CONSENSUS_CAMERAS} cameras, "
-                f"got {C}; use selection='fallback'"
-            )
+        if C > MAX_CAMERAS:
+            raise ValueError(f"Fuse3D.open: at most {MAX_CAMERAS} cameras (one bit each of an int64 mask), got {C}")
         self._rig = rig
         self._cameras = cams
         self._names = rig.names
@@ -200,16 +209,20 @@ class Fuse3D:
         self._f_T = a.K[:, :2, :2].transpose(0, 2, 1).copy()  # (C, 2, 2) px, transposed
         self._principal = a.K[:, None, :2, 2]  # (C, 1, 2) px
         self._intrinsics = tuple(zip(a.K, a.dist))  # per camera: K (3, 3), dist (5,)
-        # Every subset of >= 2 views as (S, C) membership rows (for "consensus").
-        members = (np.arange(1 << C)[:, None] >> np.arange(C)) & 1 == 1
-        self._subsets = members[members.sum(axis=1) >= 2]
-        # (C*C, S): 1 where the ordered pair (a, b), a != b, lies in subset s
-        pairs = self._subsets[:, :, None] & self._subsets[:, None, :] & ~np.eye(C, dtype=bool)
-        self._subset_pairs = pairs.reshape(len(pairs), C * C).T.astype(np.float64)
-        self._subset_npairs = pairs.sum(axis=(1, 2))
-        self._subset_size = self._subsets.sum(axis=1)
-        self._subset_members_mean = self._subsets.T / self._subset_size  # (C, S): off @ this = the mean over s
-        self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
+        # Every subset of >= 2 views as (S, C) membership rows (for "consensus"), up to
+        # SUBSET_TABLE_MAX_CAMERAS cameras; None above (the clique search).
+        self._subsets = self._subset_pairs = self._subset_npairs = self._subset_size = None
+        self._subset_members_mean = self._subset_mean = None
+        if config.selection == "consensus" and C <= SUBSET_TABLE_MAX_CAMERAS:
+            members = (np.arange(1 << C)[:, None] >> np.arange(C)) & 1 == 1
+            self._subsets = members[members.sum(axis=1) >= 2]
+            # (C*C, S): 1 where the ordered pair (a, b), a != b, lies in subset s
+            pairs = self._subsets[:, :, None] & self._subsets[:, None, :] & ~np.eye(C, dtype=bool)
+            self._subset_pairs = pairs.reshape(len(pairs), C * C).T.astype(np.float64)
+            self._subset_npairs = pairs.sum(axis=(1, 2))
+            self._subset_size = self._subsets.sum(axis=1)
+            self._subset_members_mean = self._subsets.T / self._subset_size  # (C, S): off @ this = the mean over s
+            self._subset_mean = self._subsets.T / C  # (C, S): R_bc @ this = Σ R over s / C
         self._bits = np.int64(1) << np.arange(C, dtype=np.int64)  # (C,): last_mask = Σ used * bits
         self._kernel = self._open_kernel(config)
         self._reset_state()
@@ -228,7 +241,8 @@ class Fuse3D:
             warnings.warn(f"Fuse3D: numba kernel unavailable ({exc}); using the numpy path", RuntimeWarning, stacklevel=3)
             return None
         C = len(self._cameras)
-        _fuse_kernels.fuse_consensus(np.zeros((C, 1, 2)), np.zeros((1, C)), np.zeros((1, len(self._subsets))),
+        S = 0 if self._subsets is None else len(self._subsets)
+        _fuse_kernels.fuse_consensus(np.zeros((C, 1, 2)), np.zeros((1, C)), np.zeros((1, S)),
                                      self._centers, self._R, 0.05, True, 2, True, 1e-6, 0, np.zeros((1, 3)),
                                      np.zeros(1, np.int64), config.method == "lsq", np.full((1, 3), np.nan), 0.0)
         return _fuse_kernels
@@ -314,8 +328,11 @@ class Fuse3D:
             agree &= dist <= cfg.epipolar_m
 
         best = R_bc.argmax(axis=1)  # the most reliable ray (meaningless without candidates)
-        tie = self._tie_break(R_bc, d_world, valid, near) if cfg.selection == "consensus" else None
-        ref, selected = self._select(agree, R_bc, best, tie)
+        if cfg.selection == "consensus" and self._subsets is None:  # many cameras: no table
+            ref, selected = self._consensus_cliques(agree, R_bc, d_world, valid, near)
+        else:
+            tie = self._tie_break(R_bc, d_world, valid, near) if cfg.selection == "consensus" else None
+            ref, selected = self._select(agree, R_bc, best, tie)
         xyz = self._integrate(ref, d_world, selected, t, sin2)
         if cfg.max_reproj_px is not None:
             bad = selected & ~self._reprojects(xyz, xy1, cfg.max_reproj_px)
@@ -351,7 +368,8 @@ class Fuse3D:
         xy = np.empty(uv.shape)
         for c, (K, dist_coeffs) in enumerate(self._intrinsics):
             xy[c] = cv2.undistortPoints(uv[c], K, dist_coeffs, None, None, None, _UNDISTORT_CRITERIA)[:, 0]
-        subset_sum = R_bc @ self._subset_mean  # (B, S); the tie-break's distances in the kernel
+        # (B, S); the tie-break's distances in the kernel; (B, 0) without a table
+        subset_sum = np.zeros((R_bc.shape[0], 0)) if self._subset_mean is None else R_bc @ self._subset_mean
         gate = cfg.max_speed_mps is not None
         xyz, views, held, used, ref, fallback, jump, mask = self._kernel.fuse_consensus(
             xy, R_bc, subset_sum, self._centers, self._R,
@@ -431,14 +449,47 @@ class Fuse3D:
         tb = R_bc @ self._subset_mean
         if near is None:
             return tb
+        off, known = self._near_offsets(d_world, valid, near)
+        mean = off @ self._subset_members_mean  # (B, S) m
+        return np.where(known[:, None], 0.5 * tb + 0.5 / (1.0 + mean / self.config.tie_near_m), tb)
+
+    def _near_offsets(self, d_world: np.ndarray, valid: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``off (B, C)`` m, each candidate ray's distance from its point's ``near`` row (0
+        for non-candidates and unknown rows: non-members of a consistent set add 0), and
+        ``known (B,)``, the finite rows (arguments as :meth:`_tie_break`)."""
         known = np.isfinite(near).all(axis=1)
         w = near[:, None, :] - self._centers  # (B, C, 3)
         with np.errstate(invalid="ignore"):
             along = (w * d_world).sum(axis=2) / np.sqrt((d_world * d_world).sum(axis=2))
             off = np.sqrt(np.maximum((w * w).sum(axis=2) - along * along, 0.0))
-        off = np.where(valid.T & known[:, None], off, 0.0)  # non-members of a consistent set add 0
-        mean = off @ self._subset_members_mean  # (B, S) m
-        return np.where(known[:, None], 0.5 * tb + 0.5 / (1.0 + mean / self.config.tie_near_m), tb)
+        return np.where(valid.T & known[:, None], off, 0.0), known
+
+    def _consensus_cliques(self, agree: np.ndarray, R_bc: np.ndarray, d_world: np.ndarray, valid: np.ndarray,
+                           near: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The "consensus" of :meth:`_select` without the subset table (more than
+        SUBSET_TABLE_MAX_CAMERAS cameras): per blob the best maximal clique of the
+        agreement graph (:func:`_consensus_pick`, the kernel's consensus_pick in Python),
+        each clique's ΣR and mean offset summed in camera order. Arguments as
+        :meth:`_select` and :meth:`_tie_break`; returns ``ref (B,)`` and ``selected (B, C)``."""
+        B, C = R_bc.shape
+        cand = R_bc > 0
+        # the agreement graph: candidates whose rays agree both ways (a subset is
+        # consistent when every ordered pair of it agrees)
+        both = agree & agree.swapaxes(1, 2) & cand[:, :, None] & cand[:, None, :]
+        both[:, np.arange(C), np.arange(C)] = False
+        adj = (both * (np.uint64(1) << np.arange(C, dtype=np.uint64))).sum(axis=2, dtype=np.uint64).tolist()
+        off = known = None
+        if near is not None:
+            off, known = self._near_offsets(d_world, valid, near)
+            off = off.tolist()
+        r = R_bc.tolist()
+        selected = np.zeros((B, C), dtype=bool)
+        for b in range(B):
+            has_near = known is not None and bool(known[b])
+            pick, _ = _consensus_pick(adj[b], r[b], off[b] if has_near else None, self.config.tie_near_m or 0.0)
+            selected[b] = [(pick >> c) & 1 == 1 for c in range(C)]
+        ref = np.where(selected, R_bc, -1.0).argmax(axis=1)
+        return ref, selected
 
     def _select(self, agree: np.ndarray, R_bc: np.ndarray, best: np.ndarray,
                 tie: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -525,3 +576,85 @@ class Fuse3D:
             jump = fused & (step2 > reach * reach) & (reach > 0)  # NaN compares False
         self.last_jump = jump
         self.jumps += int(jump.sum())
+
+
+def _consensus_pick(adj: list[int], r: list[float], off: list[float] | None, tie_scale: float) -> tuple[int, float]:
+    """``_fuse_kernels.consensus_pick`` without a subset table, in Python (the numpy path
+    above SUBSET_TABLE_MAX_CAMERAS cameras; see there for why the best consistent subset
+    is the best maximal clique): ``(pick, score)``, the bitmask of the consistent subset
+    of >= 2 views of the highest score, the smallest bitmask of equals, and its score
+    (0 and -inf where no two views agree).
+
+    adj : C ints, bit e of ``adj[a]`` set where views a != e are candidates and agree both
+        ways; r : C floats, R (> 0 for candidates); off : C floats, each ray's distance
+        from ``near``, or None (ΣR/C alone); tie_scale : m, Fuse3DConfig.tie_near_m.
+    The score: size + ΣR/C, or size + 0.5 ΣR/C + 0.5 / (1 + mean off / tie_scale), ΣR and
+    Σoff summed in camera order (the kernel's arithmetic, so the two paths agree bit for
+    bit). Bron–Kerbosch with Tomita's pivot, an explicit stack, and the kernel's cut of
+    branches that cannot reach the largest clique found where every fractional part is
+    below 1.
+    """
+    C = len(adj)
+    pick, pick_score, pick_size = 0, -math.inf, 0
+    root = 0
+    r_sum = 0.0
+    for a in range(C):
+        if adj[a]:
+            root |= 1 << a
+            r_sum += r[a]
+    if not root:
+        return pick, pick_score
+    bound = r_sum / C
+    if off is not None:
+        bound = 0.5 * bound + 0.5
+    prune = bound < 1.0 - 1e-9  # then a clique of k views scores below k + 1
+
+    def pivot(P: int, X: int) -> int:
+        best, best_n = 0, -1
+        for a in range(C):
+            if (P | X) >> a & 1:
+                n = (P & adj[a]).bit_count()
+                if n > best_n:
+                    best, best_n = a, n
+        return best
+
+    def score_of(m: int, size: int) -> float:
+        total = 0.0
+        for a in range(C):
+            if m >> a & 1:
+                total += r[a]
+        frac = total / C
+        if off is None:
+            return size + frac
+        total = 0.0
+        for a in range(C):
+            if m >> a & 1:
+                total += off[a]
+        return size + (0.5 * frac + 0.5 / (1.0 + (total / size) / tie_scale))
+
+    # frames [R, P, X, Q, |R|]: the clique so far, the views that extend it, those already
+    # tried, the views of P still to branch on (P less the pivot's neighbours)
+    stack = [[0, root, 0, root & ~adj[pivot(root, 0)], 0]]
+    while stack:
+        frame = stack[-1]
+        q = frame[3]
+        if not q:
+            stack.pop()
+            continue
+        bit = q & -q
+        v = bit.bit_length() - 1
+        R_, P, X, _, n = frame
+        frame[1], frame[2], frame[3] = P & ~bit, X | bit, q & ~bit
+        nR, nP, nX, size = R_ | bit, P & adj[v], X & adj[v], n + 1
+        if not nP:
+            if not nX and size >= 2 and not (prune and size < pick_size):  # a maximal clique
+                score = score_of(nR, size)
+                if score > pick_score or (score == pick_score and nR < pick):
+                    pick, pick_score, pick_size = nR, score, size
+            continue
+        if prune and size + nP.bit_count() < pick_size:
+            continue
+        stack.append([nR, nP, nX, nP & ~adj[pivot(nP, nX)], size])
+    if not pick_score > 0:
+        return 0, pick_score
+    return pick, pick_score
