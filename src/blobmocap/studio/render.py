@@ -91,9 +91,10 @@ class StudioRenderer:
         seed: int = 0,
         noise_sigma: float = 2.5,
         blur_sigma: float = 0.6,
+        room_style=None,
     ) -> None:
         self.cam = cam
-        self.room: RoomView = render_room(cam, seed=seed)
+        self.room: RoomView = render_room(cam, seed=seed, style=room_style)
         self.albedo_bgr = np.array([colors_rgb[c][::-1] for c in COLOR_CLASSES], np.float32)
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma

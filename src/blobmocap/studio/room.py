@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from blobmocap.geometry.camera import Camera
+from blobmocap.studio.draw import RoomStyle
 
 ROOM_HALF = 4.5
 ROOM_HEIGHT = 3.0
@@ -57,8 +58,14 @@ def pixel_rays(cam: Camera) -> np.ndarray:
     return d.reshape(h, w, 3).astype(np.float32)
 
 
-def render_room(cam: Camera, seed: int = 0) -> RoomView:
-    """Render the empty room as ``cam`` sees it (noise-free, float32 BGR)."""
+def render_room(cam: Camera, seed: int = 0, style: RoomStyle | None = None) -> RoomView:
+    """Render the empty room as ``cam`` sees it (noise-free, float32 BGR).
+
+    style : the room's size, floor and posters (:class:`blobmocap.studio.draw.RoomStyle`);
+        None is today's room (its defaults are the values below).
+    """
+    st = style or RoomStyle()
+    half, room_height, tile_m = st.half_m, st.height_m, st.tile_m
     rng = np.random.default_rng(seed + 7919)  # the room is the same for every camera
     fine = _smooth_noise(rng, 256, 1.0)
     coarse = _smooth_noise(rng, 256, 12.0)
@@ -68,9 +75,9 @@ def render_room(cam: Camera, seed: int = 0) -> RoomView:
     big = 1e9
     with np.errstate(divide="ignore", invalid="ignore"):
         t_floor = np.where(d[..., 2] < -1e-9, -o[2] / d[..., 2], big)
-        t_ceil = np.where(d[..., 2] > 1e-9, (ROOM_HEIGHT - o[2]) / d[..., 2], big)
-        t_wx = np.where(np.abs(d[..., 0]) > 1e-9, (np.sign(d[..., 0]) * ROOM_HALF - o[0]) / d[..., 0], big)
-        t_wy = np.where(np.abs(d[..., 1]) > 1e-9, (np.sign(d[..., 1]) * ROOM_HALF - o[1]) / d[..., 1], big)
+        t_ceil = np.where(d[..., 2] > 1e-9, (room_height - o[2]) / d[..., 2], big)
+        t_wx = np.where(np.abs(d[..., 0]) > 1e-9, (np.sign(d[..., 0]) * half - o[0]) / d[..., 0], big)
+        t_wy = np.where(np.abs(d[..., 1]) > 1e-9, (np.sign(d[..., 1]) * half - o[1]) / d[..., 1], big)
     ts = np.stack([t_floor, t_ceil, t_wx, t_wy])
     surf = np.argmin(ts, axis=0)
     t = np.min(ts, axis=0)
@@ -82,12 +89,12 @@ def render_room(cam: Camera, seed: int = 0) -> RoomView:
     # background subtraction. Capture rooms use neutral floors; so does the studio.)
     fl = surf == 0
     px, py = p[..., 0][fl], p[..., 1][fl]
-    tile = np.floor(px / 0.5) * 31 + np.floor(py / 0.5)
-    tone = 0.9 + 0.1 * np.sin(tile * 12.9898) * np.cos(tile * 78.233)
+    tile = np.floor(px / tile_m) * 31 + np.floor(py / tile_m)
+    tone = 1.0 - st.tone + st.tone * np.sin(tile * 12.9898) * np.cos(tile * 78.233)
     grain = 0.07 * _sample(fine, px * 4.0, py * 4.0, 30.0) + 0.05 * _sample(coarse, px, py, 20.0)
-    on_seam = (np.abs(px / 0.5 - np.round(px / 0.5)) < 0.012) | (np.abs(py / 0.5 - np.round(py / 0.5)) < 0.012)
+    on_seam = (np.abs(px / tile_m - np.round(px / tile_m)) < 0.012) | (np.abs(py / tile_m - np.round(py / tile_m)) < 0.012)
     seam = np.where(on_seam, 0.75, 1.0)
-    base = np.array([128, 128, 124], np.float32)  # neutral grey, BGR
+    base = np.array(st.floor_bgr, np.float32)  # neutral grey, BGR
     floor_val = (tone + grain) * seam
     # Soft overhead light: brighter under the middle of the room.
     light = 0.75 + 0.35 * np.exp(-(px**2 + py**2) / (2 * 2.2**2))
@@ -96,7 +103,7 @@ def render_room(cam: Camera, seed: int = 0) -> RoomView:
     # Walls: painted plaster with a vertical light fall-off, posters and a door.
     for sid, (ucoord, axis) in ((2, (1, 0)), (3, (0, 1))):
         m = surf == sid
-        along = p[..., ucoord][m] + (ROOM_HALF * 3 if sid == 3 else 0.0)
+        along = p[..., ucoord][m] + (half * 3 if sid == 3 else 0.0)
         wall_side = np.sign(p[..., axis][m])
         z = p[..., 2][m]
         shade = 0.7 + 0.25 * (1 - np.abs(z - 1.8) / 1.8) + 0.04 * _sample(coarse, along, z, 30.0)
@@ -105,8 +112,8 @@ def render_room(cam: Camera, seed: int = 0) -> RoomView:
         colour[z < 0.12] = np.array([70, 75, 80], np.float32)
         # A few muted posters and a door at fixed places on each wall.
         key = (sid * 2 + (wall_side > 0)).astype(np.int64)
-        for k, (u0, u1, z0, z1, c) in enumerate(
-            ((-3.2, -2.0, 1.2, 2.1, (120, 110, 150)), (0.8, 1.6, 1.0, 2.2, (110, 140, 130)), (2.5, 3.4, 0.0, 2.1, (90, 100, 120)))
+        for k, ((u0, u1, z0, z1), c) in enumerate(
+            zip(((-3.2, -2.0, 1.2, 2.1), (0.8, 1.6, 1.0, 2.2), (2.5, 3.4, 0.0, 2.1)), st.posters_bgr)
         ):
             sel = (along - 0.7 * key >= u0) & (along - 0.7 * key <= u1) & (z >= z0) & (z <= z1) & ((key + k) % 3 != 0)
             colour[sel] = np.array(c, np.float32)

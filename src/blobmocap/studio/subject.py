@@ -97,8 +97,14 @@ class Capsules:
     blob: np.ndarray
 
 
-def pose_capsules(joints: np.ndarray, height_m: float = 1.70) -> Capsules:
-    """Place the body primitives for one frame of joints ((J, 3) m world)."""
+def pose_capsules(joints: np.ndarray, height_m: float = 1.70, cut=None) -> Capsules:
+    """Place the body primitives for one frame of joints ((J, 3) m world).
+
+    cut : a :class:`blobmocap.studio.draw.GarmentCut`, or None for today's cut (this
+        path is kept as it was, so default renders stay byte-identical).
+    """
+    if cut is not None:
+        return _pose_cut(joints, height_m, cut)
     s = height_m / 1.70
     a = np.empty((len(BODY_PRIMITIVES), 3))
     b = np.empty_like(a)
@@ -113,3 +119,51 @@ def pose_capsules(joints: np.ndarray, height_m: float = 1.70) -> Capsules:
     cls = np.array([COLOR_CLASSES.index(p.cls) for p in BODY_PRIMITIVES])
     blob = np.array([p.blob for p in BODY_PRIMITIVES])
     return Capsules(a, b, radius, cls, blob)
+
+
+_TORSO_FROM = ("pelvis", "left_hip", "right_hip")
+
+
+def _pose_cut(joints: np.ndarray, height_m: float, cut) -> Capsules:
+    """:func:`pose_capsules` for a drawn garment cut (see :mod:`blobmocap.studio.draw`).
+
+    The hem moves the lower ends of the shirt's torso capsules along the trunk (pelvis →
+    neck), by ``cut.hem_m`` x H/1.70; above the default a trousers waistband fills the
+    gap. Shorter sleeves bare the forearm (skin, counted in the hand's blob); shorter
+    trousers bare the shin, covered by the sock (the foot's blob). Shirt and trouser
+    radii scale by their factors.
+    """
+    s = height_m / 1.70
+    J = JOINT_INDEX
+    up = joints[J["neck"]] - joints[J["pelvis"]]
+    up = up / (np.linalg.norm(up) + 1e-12)
+    hem = cut.hem_m * s
+    rows: list[tuple[np.ndarray, np.ndarray, float, str, int]] = []
+    for p in BODY_PRIMITIVES:
+        a = joints[J[p.a]].copy()
+        r = p.radius * s * (cut.shirt_radius if p.cls == "shirt" else cut.trouser_radius if p.cls == "trousers" else 1.0)
+        if p.b is None:
+            rows.append((a, a.copy(), r, p.cls, p.blob))
+            continue
+        end = joints[J[p.b]]
+        b = end - p.shorten * (end - a)
+        if p.cls == "shirt" and p.blob == BLOB_INDEX["torso"] and p.a in _TORSO_FROM:
+            a = a + hem * up
+        if p.cls == "shirt" and p.b.endswith("_wrist") and cut.sleeve_short_m > 0:
+            side = p.b.split("_")[0]
+            length = np.linalg.norm(end - a) + 1e-12
+            b = end - min(p.shorten + cut.sleeve_short_m * s / length, 0.9) * (end - a)
+            rows.append((b.copy(), end.copy(), 0.037 * s, "skin", BLOB_INDEX[f"{side}_hand"]))
+        if p.cls == "trousers" and p.b.endswith("_ankle") and cut.trouser_short_m > 0:
+            side = p.b.split("_")[0]
+            length = np.linalg.norm(end - a) + 1e-12
+            b = end - min(p.shorten + cut.trouser_short_m * s / length, 0.9) * (end - a)
+            rows.append((b.copy(), end.copy(), 0.045 * s, "socks", BLOB_INDEX[f"{side}_foot"]))
+        rows.append((a, b, r, p.cls, p.blob))
+    if hem > 0:
+        pel = joints[J["pelvis"]]
+        rows.append((pel.copy(), pel + hem * up, 0.105 * s * cut.trouser_radius, "trousers", -1))
+    return Capsules(
+        np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+        np.array([COLOR_CLASSES.index(r[3]) for r in rows]), np.array([r[4] for r in rows]),
+    )

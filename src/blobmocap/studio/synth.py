@@ -18,7 +18,8 @@ from blobmocap.body.blobs import blob_centres
 from blobmocap.conventions import BLOBS, COLOR_CLASSES, JOINTS, xyz_columns
 from blobmocap.io.csvio import CsvWriter
 from blobmocap.io.video import VideoWriter
-from blobmocap.studio.cameras import studio_cameras
+from blobmocap.studio.cameras import drawn_cameras, studio_cameras
+from blobmocap.studio.draw import SessionDraw, apply_proportions
 from blobmocap.studio.render import StudioRenderer
 from blobmocap.studio.subject import DEFAULT_COLORS_RGB, pose_capsules
 
@@ -71,8 +72,16 @@ def _write_patches(out: Path, frame: int, cam: str, image: np.ndarray, cls: np.n
         cv2.imwrite(str(d / f"{cam}_{frame:06d}.png"), rgba)
 
 
-def synth_session(joints: np.ndarray, out: Path, cfg: SynthConfig, *, source: str = "", progress: bool = True) -> dict:
+def synth_session(joints: np.ndarray, out: Path, cfg: SynthConfig, *, source: str = "", progress: bool = True,
+                  draw: SessionDraw | None = None) -> dict:
     """Render ``joints`` ((F, J, 3) m, world, at ``cfg.fps``) into session folder ``out``.
+
+    draw : a randomised subject and session (:mod:`blobmocap.studio.draw`); ``joints``
+        must then be scaled to ``draw.subject.stature_m``. They are retargeted onto the
+        drawn proportions (the truth is that body), dressed in the drawn cut and colours
+        (overriding ``cfg.colors_rgb`` and ``cfg.height_m``), seen by the drawn rig
+        (overriding ``cfg.n_cameras``) in the drawn room; session.toml gets the height
+        only where ``draw.height_known``. None: today's studio, unchanged.
 
     Returns a summary dict (frames, cameras, seconds).
     """
@@ -80,19 +89,30 @@ def synth_session(joints: np.ndarray, out: Path, cfg: SynthConfig, *, source: st
     from blobmocap.io.session import write_session_info  # noqa: PLC0415
 
     out = Path(out)
-    joints, placement = place_in_volume(np.asarray(joints, dtype=np.float64))
-    cams = studio_cameras(cfg.n_cameras, seed=cfg.seed)
+    joints = np.asarray(joints, dtype=np.float64)
+    cut = room_style = None
+    height_m, height_written, colors = cfg.height_m, cfg.height_m, cfg.colors_rgb
+    extra = {}
+    if draw is not None:
+        joints = apply_proportions(joints, draw.subject)
+        cut, room_style = draw.subject.cut, draw.room
+        height_m = draw.subject.stature_m
+        height_written = height_m if draw.height_known else None
+        colors = dict(draw.subject.colors_rgb)
+        extra = {"draw_seed": draw.seed}
+    joints, placement = place_in_volume(joints)
+    cams = drawn_cameras(draw.rig, seed=cfg.seed) if draw is not None else studio_cameras(cfg.n_cameras, seed=cfg.seed)
     for sub in ("videos", "background", "colors", "truth"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     save_rig(Rig(tuple(cams)), out / "calibration.toml")
     write_session_info(
         out,
         fps=cfg.fps,
-        height_m=cfg.height_m,
-        colors_rgb=cfg.colors_rgb,
-        extra={"source": source, "placement": placement, "seed": cfg.seed, "synthetic": True},
+        height_m=height_written,
+        colors_rgb=colors,
+        extra={"source": source, "placement": placement, "seed": cfg.seed, "synthetic": True, **extra},
     )
-    renderers = [StudioRenderer(c, cfg.colors_rgb, seed=cfg.seed) for c in cams]
+    renderers = [StudioRenderer(c, colors, seed=cfg.seed, room_style=room_style) for c in cams]
     for r in renderers:
         cv2.imwrite(str(out / "background" / f"{r.cam.name}.png"), r.background())
     writers = [
@@ -110,7 +130,7 @@ def synth_session(joints: np.ndarray, out: Path, cfg: SynthConfig, *, source: st
     ):
         shadow_idx = [JOINTS.index(j) for j in ("left_ankle", "left_toe", "right_ankle", "right_toe", "left_knee", "right_knee", "pelvis")]
         for f in tqdm(range(n), desc="synth", unit="frame", disable=not progress, file=sys.stderr):
-            caps = pose_capsules(joints[f], cfg.height_m)
+            caps = pose_capsules(joints[f], height_m, cut)
             for r, w in zip(renderers, writers):
                 view = r.render(caps, shadow_points=joints[f, shadow_idx])
                 w.write(view.image)
