@@ -18,6 +18,7 @@ accuracy.png (per-joint errors pooled, MPJPE per clip).
     .venv/bin/python bench/accuracy.py --quick         # 2 s each: a smoke run
     .venv/bin/python bench/accuracy.py --work /tmp/acc --reuse   # keep / reuse renders
     .venv/bin/python bench/accuracy.py --held-out      # 8 clips never used for a choice
+    .venv/bin/python bench/accuracy.py --randomise 24  # issue 14: randomised subjects and sessions
 
 A clip whose processing fails is recorded with its error and left out of the pooled
 figures; the run goes on. When the output and the truth have different frames, the
@@ -271,7 +272,11 @@ def run_clip(spec: str, path: Path | None, args, work: Path) -> tuple[dict, dict
         stamp.write_text(json.dumps(settings), encoding="utf-8")
     rec["synth_s"] = None if reused else time.perf_counter() - t0
     rec["reused_render"] = reused
+    return measure_session(session, rec)
 
+
+def measure_session(session: Path, rec: dict) -> tuple[dict, dict | None]:
+    """Process a rendered session and compare it with its truth: (record, arrays or None)."""
     # 2. process (always: the pipeline is what is measured; never read a stale output)
     out = session / "output"
     if out.exists():
@@ -499,6 +504,204 @@ def write_reports(out: Path, records: list[dict], pooled: dict | None, meta: dic
     plot(out / "accuracy.png", records, pooled)
 
 
+# -- randomised subjects and sessions (issue 14) ------------------------------------
+RANDOMISE_OUT = ROOT / "bench" / "results"
+#: Issue 14 targets over the draws.
+RANDOM_TARGETS = {"median_mpjpe_cm": 5.0, "max_mpjpe_cm": 8.0, "swaps_pct_each": 1.0}
+RANDOM_SECONDS = 3.0
+
+
+def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[dict, dict | None]:
+    """Draw k: render ``spec`` with the seeded draw ``args.seed * 1000 + k``, process, score."""
+    from blobmocap.body.retarget import load_motion  # noqa: PLC0415
+    from blobmocap.studio.draw import draw_session  # noqa: PLC0415
+    from blobmocap.studio.synth import SynthConfig, synth_session  # noqa: PLC0415
+
+    seed = args.seed * 1000 + k
+    draw = draw_session(seed)
+    label = DEFAULT_CLIPS.get(spec, Path(spec).name)
+    rec: dict = {"draw": k, "draw_seed": seed, "clip": spec, "label": label, "status": "ok", "error": None,
+                 "notes": [], "factors": draw.factors(), "colors_rgb": draw.subject.colors_rgb}
+    if path is None:
+        rec.update(status="missing", error="clip not found")
+        return rec, None
+    session = work / f"draw{k:03d}_seed{seed}_{path.stem}_{args.seconds:g}s"
+    rec["session"] = str(session)
+    settings = {"clip": str(path), "seconds": args.seconds, "draw_seed": seed, "kind": "randomise-v1"}
+    stamp = session / SYNTH_STAMP
+    reused = False
+    if args.reuse and stamp.exists():
+        with contextlib.suppress(OSError, json.JSONDecodeError):
+            reused = json.loads(stamp.read_text(encoding="utf-8")) == settings
+    t0 = time.perf_counter()
+    if not reused:
+        if session.exists():
+            shutil.rmtree(session)
+        try:
+            motion = load_motion(path, height_m=draw.subject.stature_m).resample(30.0)
+            motion = motion.window(0.0, min(args.seconds, len(motion.joints) / 30.0))
+            synth_session(motion.joints, session, SynthConfig(seed=seed), source=path.name, progress=False, draw=draw)
+        except Exception:  # noqa: BLE001 - recorded, the benchmark goes on
+            rec.update(status="synth failed", error=_last_lines(traceback.format_exc()))
+            return rec, None
+        stamp.write_text(json.dumps(settings), encoding="utf-8")
+    rec["synth_s"] = None if reused else time.perf_counter() - t0
+    rec["reused_render"] = reused
+    return measure_session(session, rec)
+
+
+def never_found(rec: dict) -> list[str]:
+    """Blobs with no estimate in any frame of one draw."""
+    return [b for b, v in rec["blobs"].items() if not (v.get("coverage") or 0) > 0]
+
+
+def randomise_summary(records: list[dict]) -> dict:
+    """Per joint median / worst draw, per-draw MPJPE, and the issue 14 targets."""
+    ok = [r for r in records if r["status"] == "ok"]
+    per_joint = {}
+    for j in JOINTS:
+        meds = np.array([r["joints"][j]["median_cm"] for r in ok], float)
+        if len(meds) == 0 or not np.isfinite(meds).any():
+            per_joint[j] = {"median_cm": float("nan"), "worst_cm": float("nan"), "worst_draw": None}
+            continue
+        w = int(np.nanargmax(meds))
+        per_joint[j] = {"median_cm": float(np.nanmedian(meds)), "worst_cm": float(meds[w]), "worst_draw": ok[w]["draw"]}
+    mp = np.array([r["mpjpe"]["mpjpe_cm"] for r in ok], float)
+    swaps = np.array([100 * r["swaps"]["rate"] for r in ok], float)
+    lost = {r["draw"]: never_found(r) for r in ok if never_found(r)}
+    failed = [r["draw"] for r in records if r["status"] != "ok"]
+    med = float(np.nanmedian(mp)) if len(mp) else float("nan")
+    mx = float(np.nanmax(mp)) if len(mp) else float("nan")
+    targets = [
+        {"target": "median MPJPE over draws", "value": med, "limit": RANDOM_TARGETS["median_mpjpe_cm"], "unit": "cm",
+         "pass": bool(med <= RANDOM_TARGETS["median_mpjpe_cm"])},
+        {"target": "worst draw MPJPE", "value": mx, "limit": RANDOM_TARGETS["max_mpjpe_cm"], "unit": "cm",
+         "pass": bool(mx <= RANDOM_TARGETS["max_mpjpe_cm"]) and not failed},
+        {"target": "no blob never found", "value": float(len(lost)), "limit": 0.0, "unit": "draws",
+         "pass": not lost and not failed, "note": "; ".join(f"draw {k}: {', '.join(v)}" for k, v in lost.items())},
+        {"target": "swaps in every draw", "value": float(np.nanmax(swaps)) if len(swaps) else float("nan"),
+         "limit": RANDOM_TARGETS["swaps_pct_each"], "unit": "% (worst draw)",
+         "pass": bool(len(swaps) and np.nanmax(swaps) <= RANDOM_TARGETS["swaps_pct_each"]) and not failed},
+        {"target": "at least 24 draws", "value": float(len(ok)), "limit": 24.0, "unit": "draws", "pass": len(ok) >= 24},
+    ]
+    return {"draws": len(records), "measured": len(ok), "failed": failed, "per_joint": per_joint,
+            "mpjpe_cm": mp.tolist(), "targets": targets, "never_found": lost}
+
+
+def factor_correlations(records: list[dict]) -> dict[str, float]:
+    """Pearson r of MPJPE with each factor over the measured draws (NaN when undefined)."""
+    ok = [r for r in records if r["status"] == "ok" and math.isfinite(r["mpjpe"]["mpjpe_cm"])]
+    if len(ok) < 3:
+        return {}
+    y = np.array([r["mpjpe"]["mpjpe_cm"] for r in ok])
+    out = {}
+    for f in ok[0]["factors"]:
+        x = np.array([r["factors"][f] for r in ok])
+        out[f] = float(np.corrcoef(x, y)[0, 1]) if x.std() > 0 and y.std() > 0 else float("nan")
+    return out
+
+
+def plot_factors(path: Path, records: list[dict]) -> None:
+    """MPJPE against each randomised factor, one subplot per factor."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    ok = [r for r in records if r["status"] == "ok"]
+    names = list(records[0]["factors"]) if records else []
+    cols = 4
+    rows = max(1, math.ceil(len(names) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    y = np.array([r["mpjpe"]["mpjpe_cm"] for r in ok], float)
+    corr = factor_correlations(records)
+    for ax, f in zip(axes.ravel(), names):
+        x = np.array([r["factors"][f] for r in ok], float)
+        ax.scatter(x, y, s=18)
+        for xi, yi, r in zip(x, y, ok):
+            ax.annotate(str(r["draw"]), (xi, yi), fontsize=6, xytext=(2, 2), textcoords="offset points")
+        ax.axhline(RANDOM_TARGETS["median_mpjpe_cm"], ls="--", c="g", lw=0.8)
+        ax.axhline(RANDOM_TARGETS["max_mpjpe_cm"], ls=":", c="r", lw=0.8)
+        ax.set_title(f"{f} (r = {corr.get(f, float('nan')):.2f})", fontsize=9)
+        ax.set_ylabel("MPJPE cm", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
+    fig.suptitle(f"MPJPE (12 limb joints) against each randomised factor, {len(ok)} draws (labels: draw number)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def randomise_report(records: list[dict], summary: dict, corr: dict) -> str:
+    rows = [[j, _f(v["median_cm"]), _f(v["worst_cm"]), str(v["worst_draw"])] for j, v in summary["per_joint"].items()]
+    md = ["## Per joint over the draws (of each draw's median error)",
+          table(["joint", "median over draws cm", "worst draw cm", "worst draw"], rows)]
+    short = {"stature_m": "H m", "legs": "legs", "trunk": "trunk", "shoulders": "shoulders", "hem_m": "hem m",
+             "sleeve_short_m": "sleeve m", "trouser_short_m": "trouser m", "shirt_radius": "shirt r",
+             "trouser_radius": "trouser r", "min_colour_delta_e": "min dE", "poster_delta_e": "poster dE",
+             "floor_tone": "floor tone", "n_cameras": "cams", "camera_height_m": "cam h m",
+             "camera_distance_m": "cam d m", "height_known": "H given"}
+    rows = []
+    for r in records:
+        f = r["factors"]
+        facs = [f"{f[k]:.0f}" if k in ("n_cameras", "height_known", "min_colour_delta_e", "poster_delta_e") else f"{f[k]:.2f}" for k in short]
+        if r["status"] != "ok":
+            rows.append([str(r["draw"]), Path(r["clip"]).stem, *facs, r["status"], "", ""])
+            continue
+        rows.append([str(r["draw"]), Path(r["clip"]).stem, *facs, _f(r["mpjpe"]["mpjpe_cm"]), _f(100 * r["swaps"]["rate"]),
+                     ",".join(never_found(r)) or "-"])
+    md += ["## Per draw", table(["draw", "clip", *short.values(), "MPJPE cm", "swaps %", "never found"], rows)]
+    rows = [[t["target"], _f(t["value"]), f"<= {t['limit']:g} {t['unit']}" if t["target"] != "at least 24 draws" else ">= 24",
+             "met" if t["pass"] else "NOT met", t.get("note", "")] for t in summary["targets"]]
+    md += ["## Targets (issue 14)", table(["target", "value", "limit", "result", "note"], rows)]
+    if corr:
+        rows = [[k, _f(v)] for k, v in sorted(corr.items(), key=lambda kv: -abs(kv[1]) if math.isfinite(kv[1]) else 0)]
+        md += ["## Correlation of MPJPE with each factor (Pearson r over the draws)", table(["factor", "r"], rows)]
+    return "\n\n".join(md)
+
+
+def main_randomise(args, raw: list[str]) -> int:
+    shared = find_shared_data()
+    clips = list(DEFAULT_CLIPS) if args.clips == list(DEFAULT_CLIPS) else args.clips
+    tmp = None
+    if args.work is None:
+        tmp = Path(tempfile.mkdtemp(prefix="blobmocap-randomise-"))
+    work = args.work or tmp
+    work.mkdir(parents=True, exist_ok=True)
+    records = []
+    try:
+        for k in range(args.randomise):
+            spec = clips[k % len(clips)]
+            t0 = time.perf_counter()
+            rec, _ = run_draw(k, spec, resolve_clip(spec, shared), args, work)
+            records.append(rec)
+            m = _f(rec["mpjpe"]["mpjpe_cm"]) if rec["status"] == "ok" else rec["status"] + ": " + str(rec["error"])
+            print(f"draw {k} ({Path(spec).stem}, seed {rec['draw_seed']}): MPJPE {m} cm "
+                  f"[{time.perf_counter() - t0:.0f} s]", flush=True)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    summary = randomise_summary(records)
+    corr = factor_correlations(records)
+    report = randomise_report(records, summary, corr)
+    print("\n" + report)
+    out = args.randomise_out
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"benchmark": "accuracy --randomise", "command": "python bench/accuracy.py " + shlex.join(raw),
+            "date": datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"), "commit": git_commit(),
+            "seconds": args.seconds, "seed": args.seed}
+    (out / "randomise.json").write_text(json.dumps(_jsonable({**meta, "summary": summary, "correlations": corr,
+                                                               "draws": records}), indent=1, allow_nan=False), encoding="utf-8")
+    (out / "randomise.md").write_text(f"# Randomised accuracy benchmark (issue 14)\n\nCommand: `{meta['command']}`  \n"
+                                      f"Date: {meta['date']}  \nCommit: {meta['commit']}\n\n" + report
+                                      + "\n\n![MPJPE against each factor](randomise.png)\n", encoding="utf-8")
+    if records:
+        plot_factors(out / "randomise.png", records)
+    print(f"\nwrote {out}/randomise.md, randomise.json, randomise.png")
+    return 0 if summary["measured"] else 1
+
+
 # -- main ----------------------------------------------------------------------------
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
@@ -520,7 +723,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="folder for the rendered sessions, kept afterwards; its <clip>_<s>s_c<cams>_seed<seed>/ sub-folders "
                     "belong to the benchmark (default: a temporary folder, deleted at the end)")
     ap.add_argument("--reuse", action="store_true", help="reuse a finished render in --work made with the same settings (process always reruns)")
+    ap.add_argument("--randomise", type=int, default=0, metavar="N",
+                    help="issue 14: N randomised subjects and sessions (stature, proportions, garment cut, colours, "
+                    f"3-8 cameras, room), round-robin over the clips, {RANDOM_SECONDS:g} s each unless --seconds is "
+                    "given; writes randomise.md/.json/.png to --randomise-out (default: 0, off)")
+    ap.add_argument("--randomise-out", type=Path, default=RANDOMISE_OUT,
+                    help="folder for randomise.md/.json/.png (default: bench/results)")
     args = ap.parse_args(argv)
+    if args.randomise and "--seconds" not in (argv if argv is not None else sys.argv[1:]) and not args.quick:
+        args.seconds = RANDOM_SECONDS
+    if args.randomise < 0:
+        ap.error("--randomise must be >= 0")
     if args.held_out:
         args.clips = list(HELD_OUT_CLIPS)
     if args.quick:
@@ -535,6 +748,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     raw = sys.argv[1:] if argv is None else argv
     args = parse_args(raw)
+    if args.randomise:
+        return main_randomise(args, raw)
     shared = find_shared_data()
     meta = {
         "benchmark": "accuracy",
