@@ -88,7 +88,12 @@ def run_demo(out: Path, *, headless: bool, host: str, port: int, wait_s: float, 
     cfg = LiveConfig(viewer=(host, port), wait_viewer_s=wait_s,
                      kick=None if kick is None else (kick.point, kick.vel, kick.limb), status=not quiet)
     if not headless:
-        _open_browser_when_up(host, port)
+        from blobmocap.viewer.server import is_loopback  # noqa: PLC0415
+
+        if is_loopback(host):
+            _open_browser_when_up(host, port)
+        else:  # the page needs the token printed with the URL when the viewer starts
+            print("demo: open the viewer URL printed below (it carries the token)", file=sys.stderr)
     summary, stats = run_live(out, cfg)
     hits = summary.counts.get("ball_hits", 0)
     mpjpe_m, worst, worst_m, n = accuracy(out)

@@ -395,7 +395,8 @@ class LiveRunner:
 
             radius = self.head.scene.scene.config.radius_m if self.head.scene is not None else 0.11
             self.viewer = ViewerServer(cfg.viewer[0], cfg.viewer[1], scene_info=hello_message(rig, radius)).start()
-            self._say(f"viewer at {self.viewer.url}")
+            # always printed (also when quiet): with a token, the URL is the only place it is shown
+            sys.stderr.write(f"blobmocap live: viewer at {self.viewer.url}\n")
         self._last_thumb = 0.0
         self.vmc = None
         if cfg.vmc is not None:
