@@ -274,6 +274,8 @@ def _add_demo(sub) -> None:
     p.add_argument("--wait", type=float, default=None,
                    help="seconds to wait for a viewer to connect before the capture starts "
                         "(default: 30 with a browser, 0 with --headless)")
+    p.add_argument("--publish", default="none",
+                   help="also publish the poses on this ZeroMQ address, e.g. tcp://127.0.0.1:5557 (default: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or status line")
     p.set_defaults(run=_run_demo)
 
@@ -282,7 +284,9 @@ def _run_demo(args) -> int:
     from blobmocap.demo import run_demo  # noqa: PLC0415
 
     wait = args.wait if args.wait is not None else (0.0 if args.headless else 30.0)
-    return run_demo(args.out, headless=args.headless, host=args.host, port=args.port, wait_s=wait, quiet=args.quiet)
+    publish = None if args.publish.lower() == "none" else args.publish
+    return run_demo(args.out, headless=args.headless, host=args.host, port=args.port, wait_s=wait, quiet=args.quiet,
+                    publish=publish)
 
 
 # -- render ------------------------------------------------------------------------

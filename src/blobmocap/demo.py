@@ -72,7 +72,8 @@ def accuracy(out: Path) -> tuple[float, str, float, int]:
     return total["mpjpe_cm"] / 100.0, worst, per[worst]["median_cm"] / 100.0, len(frames)
 
 
-def run_demo(out: Path, *, headless: bool, host: str, port: int, wait_s: float, quiet: bool) -> int:
+def run_demo(out: Path, *, headless: bool, host: str, port: int, wait_s: float, quiet: bool,
+             publish: str | None = None) -> int:
     """wait_s: seconds to wait for the first viewer before the capture starts."""
     from blobmocap.runtime.live import LiveConfig, run_live  # noqa: PLC0415
 
@@ -85,7 +86,7 @@ def run_demo(out: Path, *, headless: bool, host: str, port: int, wait_s: float, 
     if kick is not None:
         print(f"demo: the {kick.limb.replace('_', ' ')} kicks at {kick.index / 30.0:.1f} s; the ball waits there",
               file=sys.stderr)
-    cfg = LiveConfig(viewer=(host, port), wait_viewer_s=wait_s,
+    cfg = LiveConfig(viewer=(host, port), wait_viewer_s=wait_s, publish=publish,
                      kick=None if kick is None else (kick.point, kick.vel, kick.limb), status=not quiet)
     if not headless:
         from blobmocap.viewer.server import is_loopback  # noqa: PLC0415
