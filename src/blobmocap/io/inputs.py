@@ -115,9 +115,12 @@ def colour_lut(paths, summary):
 
 
 def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool = True,
-                same_length: bool = True) -> SessionInputs:
+                same_length: bool = True, warn_height: bool = True) -> SessionInputs:
     """Read a session's calibration, info, videos (unless ``videos`` is False: live
-    cameras; ``same_length``: see :func:`open_videos`), colour LUT and background models."""
+    cameras; ``same_length``: see :func:`open_videos`), colour LUT and background models.
+
+    Without a height in session.toml, ``height_m`` is DEFAULT_HEIGHT_M, with a warning
+    unless ``warn_height`` is False (the offline run measures the stature and warns itself)."""
     from blobmocap.background import load_backgrounds  # noqa: PLC0415
     from blobmocap.calib.rig import load_rig  # noqa: PLC0415
     from blobmocap.io.session import read_session_info, session_paths  # noqa: PLC0415
@@ -141,7 +144,8 @@ def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool 
         height = info.height_m
     else:
         height = DEFAULT_HEIGHT_M
-        summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming {DEFAULT_HEIGHT_M:.2f} m")
+        if warn_height:
+            summary.warn(f"{paths.root / 'session.toml'}: no subject height; assuming {DEFAULT_HEIGHT_M:.2f} m")
     return SessionInputs(paths, rig, info, sources, n_frames, lut, backgrounds, height)
 
 

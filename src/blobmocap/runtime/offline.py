@@ -50,6 +50,10 @@ __all__ = ["SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_p
 #: often, s (every 3rd frame at 30 fps).
 SLICE_EVERY_S = 0.1
 
+#: Without a height in session.toml, the stature is measured from the head blob over the
+#: session's first STATURE_PASS_S seconds (a perception pre-pass with the default height).
+STATURE_PASS_S = 3.0
+
 
 @dataclass(frozen=True)
 class ProcessConfig:
@@ -77,6 +81,55 @@ def _next_images(rig, iters, f: int, summary: RunSummary) -> list:
     return images
 
 
+def _head_heights(inputs, n_frames: int, settings: GraphSettings) -> np.ndarray:
+    """The fused head blob's z (m; NaN where no ray saw it) over the first ``n_frames``,
+    from a perception pass with the default height's prior (the pre-pass of a session
+    without a height)."""
+    from blobmocap.body.model import BodyDims  # noqa: PLC0415
+    from blobmocap.io.inputs import DEFAULT_HEIGHT_M  # noqa: PLC0415
+    from blobmocap.io.video import iter_frames  # noqa: PLC0415
+
+    rig, head = inputs.rig, BLOB_INDEX["head"]
+    graph = StageGraph().open(rig, inputs.lut, inputs.backgrounds, BodyDims.from_height(DEFAULT_HEIGHT_M, ratios="mocap"),
+                              DEFAULT_HEIGHT_M, settings)
+    scratch = RunSummary(echo=False)  # the main pass counts and warns about missing frames
+    z = np.full(n_frames, np.nan)
+    try:
+        iters = [iter_frames(p) for p in inputs.videos]
+        for f in range(n_frames):
+            b3 = graph.perceive(f, int(time_us(f, settings.fps)), _next_images(rig, iters, f, scratch)).blobs3d
+            if b3.views[head] > 0:
+                z[f] = b3.xyz[head, 2]
+    finally:
+        graph.close()
+    return z
+
+
+def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: RunSummary) -> float:
+    """The stature the run uses: session.toml's, or else measured from the head blob
+    (body/stature.py) over the first STATURE_PASS_S seconds. The measurement costs a
+    perception pass over those frames (~3 s of processing at the offline rate)."""
+    from blobmocap.body.stature import estimate_stature  # noqa: PLC0415
+
+    if inputs.info.height_m is not None:
+        summary.subject.update({"stature_m": round(float(inputs.height_m), 4), "stature_from": "session.toml"})
+        return inputs.height_m
+    toml = inputs.paths.root / "session.toml"
+    n = min(n_frames, max(1, round(STATURE_PASS_S * settings.fps)))
+    est = estimate_stature(_head_heights(inputs, n, settings)) if n_frames > 0 else None
+    if est is None:
+        summary.warn(f"{toml}: no subject height, and the head blob was seen too seldom to measure it; "
+                     f"assuming {inputs.height_m:.2f} m")
+        summary.subject.update({"stature_m": round(float(inputs.height_m), 4), "stature_from": "default"})
+        return inputs.height_m
+    clamped = " (clamped to the plausible range)" if est.clamped else ""
+    summary.warn(f"{toml}: no subject height; measured {est.stature_m:.2f} m from the head blob over "
+                 f"{est.frames} frames{clamped}")
+    summary.subject.update({"stature_m": round(est.stature_m, 4), "stature_from": "head blob",
+                            "stature_spread_m": round(est.spread_m, 4), "stature_frames": est.frames})
+    return est.stature_m
+
+
 def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
     """Run the method on every frame of session ``root``; write ``root/output/``."""
     from tqdm import tqdm  # noqa: PLC0415
@@ -90,16 +143,16 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
 
     t_start = time.perf_counter()
     summary = RunSummary()
-    inputs = load_inputs(root, summary, cfg.internal_width)
+    inputs = load_inputs(root, summary, cfg.internal_width, warn_height=False)
     paths, rig, info, sources, n_frames, lut = inputs.paths, inputs.rig, inputs.info, inputs.videos, inputs.n_frames, inputs.lut
     summary.cameras = list(rig.names)
     if cfg.max_frames is not None:
         n_frames = min(n_frames, cfg.max_frames)
-    height = inputs.height_m
-    dims = BodyDims.from_height(height, ratios="mocap")
     fps = info.fps
     settings = GraphSettings(fps=fps, internal_width=cfg.internal_width, kernel=cfg.kernel, use_cuffs=cfg.use_cuffs,
                              smooth=cfg.smooth)
+    height = _subject_height(inputs, n_frames, settings, summary)
+    dims = BodyDims.from_height(height, ratios="mocap")
     graph = StageGraph().open(rig, lut, inputs.backgrounds, dims, height, settings)
 
     out = paths.output
@@ -169,7 +222,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 trunk_axes=np.stack(kept_axes),
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
-            summary.subject = {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
+            summary.subject |= {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
                                "shoulders_from": shoulders, "frames": est.frames}
         # Pass 2: the IK on every frame, and the exports. The BVH's skeleton is the one the
         # IK fits with (the session's measured proportions, not the height's prior), so
