@@ -125,23 +125,15 @@ TARGETS = (
 
 # --------------------------------------------------------------------------- arguments
 def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
+    from blobmocap.cli import _positive_int  # noqa: PLC0415  (the CLI's one parser of counts)
+
+    return _positive_int(text)
 
 
 def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be positive, got {v}")
-    return v
+    from blobmocap.cli import _positive_float  # noqa: PLC0415
+
+    return _positive_float(text)
 
 
 def default_work_dir() -> Path:

@@ -26,6 +26,7 @@ camera, :class:`Head` on the head node.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -261,8 +262,6 @@ class SmoothNode:
         return self.pose.process(pose)
 
     def process(self, pf: PoseFrame) -> PoseFrame:
-        import dataclasses  # noqa: PLC0415
-
         per = dataclasses.replace(pf.perceived, blobs3d=self.blobs.process(pf.perceived.blobs3d))
         return PoseFrame(pf.frame, pf.t_us, per, self.pose.process(pf.pose), pf.flags)
 
@@ -328,6 +327,12 @@ class Head:
             out = self.smooth.process(out)
         return out
 
+    def expect(self, frame: int) -> Expectation:
+        """The expectation for ``frame``: the one made after the last fused frame when it is
+        for this frame, else a new one (a frame was dropped between)."""
+        ex = self.expectation
+        return ex if ex.frame == frame else self.predict.expect(frame)
+
     def play(self, pf: PoseFrame):
         """The scene's step for a pose (a SceneFrame), or None without a scene."""
         return None if self.scene is None else self.scene.process(pf)
@@ -356,9 +361,7 @@ class StageGraph:
         return self.head.pose.stage
 
     def track(self, frame: int, t_us: int, images: list) -> ViewSet:
-        ex = self.head.expectation
-        if ex.frame != frame:
-            ex = self.head.predict.expect(frame)
+        ex = self.head.expect(frame)
         views = tuple(node.process(ViewFrame(frame, t_us, c, img, ex.prior(c)))
                       for c, (node, img) in enumerate(zip(self.cameras, images)))
         return ViewSet(frame, t_us, views, ex)

@@ -631,10 +631,7 @@ class LiveRunner:
         if missing:
             self.stats.late_views += len(missing)
         t_us = entry["t_us"]
-        ex = self.head.expectation
-        if ex.frame != frame:
-            ex = self.head.predict.expect(frame)
-        per = self.head.perceive(ViewSet(frame, t_us, tuple(views), ex))
+        per = self.head.perceive(ViewSet(frame, t_us, tuple(views), self.head.expect(frame)))
         out = self.head.fit(per)
         scene = self.head.play(out)
         if scene is not None and scene.ball.hit:
