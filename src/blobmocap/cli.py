@@ -139,15 +139,13 @@ def _add_learn_colors(sub) -> None:
 
 
 def _run_learn_colors(args) -> int:
-    from blobmocap.colour import learn_colour_model, load_patches, save_colour_model, separability_report  # noqa: PLC0415
-    from blobmocap.io.session import session_paths  # noqa: PLC0415
+    from blobmocap.io.inputs import learn_colours  # noqa: PLC0415
+    from blobmocap.io.session import read_session_info, session_paths  # noqa: PLC0415
 
     paths = session_paths(args.session)
-    patches = load_patches(paths.colors)
-    model = learn_colour_model(patches)
-    report, _ = separability_report(model, patches)
+    # colors.toml records the hash of its inputs, so that process and live relearn a stale one
+    _, report = learn_colours(paths, read_session_info(paths.root).colors_rgb)
     print(report)
-    save_colour_model(model, paths.colors_model)
     print(f"wrote {paths.colors_model}")
     return 0
 

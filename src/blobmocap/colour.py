@@ -516,10 +516,11 @@ _FORMAT = "blobmocap colour model"
 _VERSION = 1
 
 
-def save_colour_model(model: ColourModel, path: str | Path) -> None:
+def save_colour_model(model: ColourModel, path: str | Path, *, inputs_sha256: str | None = None) -> None:
     """Write ``model`` as TOML (``colors.toml`` of a session folder).
 
-    Layout: ``[meta]`` (equation, format, version, class order) and one
+    Layout: ``[meta]`` (equation, format, version, class order, and ``inputs_sha256``,
+    the :func:`colour_inputs_sha256` of what it was learnt from, when given) and one
     ``[classes.<name>]`` table per class with ``r = [R1, R2]``, ``g``, ``b``,
     ``threshold`` (DN²) and ``intensity_range = [lo, hi]`` (DN). Floats round-trip exactly.
     """
@@ -534,6 +535,10 @@ def save_colour_model(model: ColourModel, path: str | Path) -> None:
         },
         "classes": {},
     }
+    if inputs_sha256 is not None:
+        # what it was learnt from: a run that finds other inputs relearns (io/inputs.py)
+        doc["meta"]["inputs"] = "colors/<class>/*.png and session.toml [colors_rgb]"
+        doc["meta"]["inputs_sha256"] = inputs_sha256
     for k, name in enumerate(model.classes):
         doc["classes"][name] = {
             "r": [float(v) for v in model.coef[k, 0]],
@@ -593,6 +598,46 @@ def load_colour_model(path: str | Path) -> ColourModel:
         return ColourModel(tuple(order), np.array(coef), np.array(thr), np.array(rng))
     except ValueError as exc:
         raise InputError(path, str(exc)) from None
+
+
+def stored_inputs_sha256(path: str | Path) -> str | None:
+    """The ``[meta] inputs_sha256`` of a colors.toml, or None (a model written before the
+    hash was recorded, or by hand). The file must be readable TOML (load it first)."""
+    try:
+        doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return None
+    meta = doc.get("meta")
+    value = meta.get("inputs_sha256") if isinstance(meta, dict) else None
+    return value if isinstance(value, str) else None
+
+
+def colour_inputs_sha256(colors_dir: str | Path, colors_rgb: dict | None = None,
+                         classes: tuple[str, ...] = COLOR_CLASSES) -> str | None:
+    """SHA-256 (hex) of what a colour model is learnt from: every ``colors/<class>/*.png``
+    (class, file name and bytes, in :func:`load_patches`'s order) and session.toml's
+    ``[colors_rgb]`` entries (the clothing the patches are meant to show; the issue counts
+    a change there as a stale model too). None when ``colors_dir`` is not a folder: a
+    model without patches (written by hand) cannot be relearnt and has no inputs to hash.
+    """
+    root = Path(colors_dir)
+    if not root.is_dir():
+        return None
+    import hashlib  # noqa: PLC0415
+
+    h = hashlib.sha256(b"blobmocap colour inputs v1\0")
+    for name in classes:
+        d = root / name
+        for f in sorted(d.glob("*.png")) if d.is_dir() else []:
+            try:
+                data = f.read_bytes()
+            except OSError as exc:
+                raise InputError(f, f"cannot read ({exc.strerror})") from None
+            h.update(f"{name}/{f.name}\0{len(data)}\0".encode())
+            h.update(data)
+    for name in sorted(colors_rgb or {}):
+        h.update(f"rgb:{name}={','.join(str(int(v)) for v in colors_rgb[name])}\0".encode())
+    return h.hexdigest()
 
 
 def _read_patch(path: Path) -> np.ndarray:

@@ -87,27 +87,64 @@ def check_video_rates(videos: list[Path], fps: float, summary) -> None:
                          "the session's fps is used")
 
 
-def colour_lut(paths, summary):
-    """The colour model's look-up table: colors.toml, or learnt from colors/ (and saved)."""
+def learn_colours(paths, colors_rgb: dict | None, summary=None):
+    """Learn the colour model from ``paths.colors`` and write ``paths.colors_model`` with
+    the hash of its inputs (:func:`~blobmocap.colour.colour_inputs_sha256`). The
+    separability report's warnings go to ``summary``. Returns (model, report text)."""
     from blobmocap.colour import (  # noqa: PLC0415
-        build_lut,
+        colour_inputs_sha256,
         learn_colour_model,
-        load_colour_model,
         load_patches,
         save_colour_model,
         separability_report,
     )
 
-    if paths.colors_model.exists():
-        model = load_colour_model(paths.colors_model)
-    else:
-        patches = load_patches(paths.colors)
-        model = learn_colour_model(patches)
-        save_colour_model(model, paths.colors_model)
-        report, _ = separability_report(model, patches)
+    patches = load_patches(paths.colors)
+    model = learn_colour_model(patches)
+    report, _ = separability_report(model, patches)
+    if summary is not None:
         for line in report.splitlines():
             if line.lower().startswith("warning"):
                 summary.warn(line)
+    try:
+        save_colour_model(model, paths.colors_model, inputs_sha256=colour_inputs_sha256(paths.colors, colors_rgb))
+    except OSError as exc:
+        raise InputError(paths.colors_model, f"cannot write the colour model ({exc.strerror or exc})") from None
+    return model, report
+
+
+def colour_lut(paths, summary, colors_rgb: dict | None = None):
+    """The colour model's look-up table: colors.toml, or learnt from colors/ (and saved).
+
+    A colors.toml whose recorded input hash differs from that of colors/ and session.toml's
+    ``colors_rgb`` now (patches or colours changed since it was learnt), or that has no hash
+    while colors/ holds patches to learn from, is relearnt with one warning: a stale model
+    would otherwise mislabel pixels silently. Without colors/ (a hand-written model) it is
+    used as it is."""
+    from blobmocap.colour import build_lut, colour_inputs_sha256, load_colour_model, stored_inputs_sha256  # noqa: PLC0415
+
+    if paths.colors_model.exists():
+        model = load_colour_model(paths.colors_model)
+        now = colour_inputs_sha256(paths.colors, colors_rgb)
+        stored = stored_inputs_sha256(paths.colors_model)
+        if now is not None and stored != now:
+            if stored is None:
+                why = "records no hash of the patches it was learnt from"
+            else:
+                why = f"was learnt from other patches or colours than {paths.colors}/ and session.toml have now"
+            try:
+                model, _ = learn_colours(paths, colors_rgb, summary)
+            except InputError:
+                if stored is None:
+                    return _checked_lut(paths, model, build_lut)  # no usable patches: the file as it is
+                raise
+            summary.warn(f"{paths.colors_model}: {why}; relearnt from {paths.colors}/ and rewritten")
+    else:
+        model, _ = learn_colours(paths, colors_rgb, summary)
+    return _checked_lut(paths, model, build_lut)
+
+
+def _checked_lut(paths, model, build_lut):
     missing = [c for c in ("skin", "shirt", "socks") if c not in model.classes]
     if missing:
         raise InputError(paths.colors_model, f"colour model lacks class(es) {', '.join(missing)}")
@@ -134,7 +171,7 @@ def load_inputs(root: Path, summary, internal_width: int = 320, *, videos: bool 
     sources, n_frames = open_videos(paths, rig, summary, same_length) if videos else ([], 0)
     if sources:
         check_video_rates(sources, info.fps, summary)
-    lut = colour_lut(paths, summary)
+    lut = colour_lut(paths, summary, info.colors_rgb)
     if not paths.background.is_dir():
         raise InputError(paths.background, "background folder not found (one empty-room image per camera)")
     c0 = rig[0]
