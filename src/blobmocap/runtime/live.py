@@ -355,16 +355,7 @@ class LiveRunner:
         self.settings = GraphSettings(fps=self.fps, internal_width=cfg.internal_width, kernel=cfg.kernel,
                                       smooth=cfg.smooth, scene=cfg.scene)
         self.cams = [c for c in range(len(rig)) if cfg.devices is None or rig[c].name in cfg.devices]
-        n_workers = cfg.workers or min(len(self.cams), os.cpu_count() or 1)
-        n_workers = max(1, min(n_workers, len(self.cams)))
-        self.groups = [tuple(self.cams[w::n_workers]) for w in range(n_workers)]
-        # spawn, not fork: the head has decoder and OpenCV threads running by now, and a
-        # forked child inherits their locks (PyAV's decode then hangs in the worker)
-        self.ctx = mp.get_context("spawn")
-        self.shared = _Shared(rig, cfg.ring_slots, self.ctx)
-        self.workers: list = [None] * n_workers
-        self.conns: list = [None] * n_workers
-        self.credits: list = [None] * n_workers
+        self._open_transport()
         self.last_frame = {c: -1 for c in self.cams}  # the last frame each camera sent
         self.active = set(self.cams)
         self.connected = {c: True for c in self.cams}
@@ -403,6 +394,101 @@ class LiveRunner:
             from blobmocap.io.vmc import VmcSender  # noqa: PLC0415
 
             self.vmc = VmcSender(cfg.vmc[0], cfg.vmc[1], self.head.pose.stage.dims)
+
+    # -- the transport between the camera chains and the head ------------------------
+    # (the local one: worker processes and shared memory; runtime/ray_live.py overrides
+    # these for camera chains on the nodes of a Ray cluster)
+    def _open_transport(self) -> None:
+        cfg = self.cfg
+        n_workers = cfg.workers or min(len(self.cams), os.cpu_count() or 1)
+        n_workers = max(1, min(n_workers, len(self.cams)))
+        self.groups = [tuple(self.cams[w::n_workers]) for w in range(n_workers)]
+        # spawn, not fork: the head has decoder and OpenCV threads running by now, and a
+        # forked child inherits their locks (PyAV's decode then hangs in the worker)
+        self.ctx = mp.get_context("spawn")
+        self.shared = _Shared(self.inputs.rig, cfg.ring_slots, self.ctx)
+        self.workers: list = [None] * n_workers
+        self.conns: list = [None] * n_workers
+        self.credits: list = [None] * n_workers
+
+    def _describe_cameras(self) -> str:
+        return f"{len(self.groups)} camera worker(s) for {len(self.cams)} camera(s)"
+
+    def _start_cameras(self) -> None:
+        """Start the camera chains; return once every one is ready for its first frame."""
+        for w in range(len(self.groups)):
+            self._start_worker(w, tuple(0 for _ in self.groups[w]))
+        self._wait_ready()
+
+    def _go(self, t0_us: int) -> None:
+        """Every camera starts: the paced sources' frame 0 is at ``t0_us``."""
+        self.shared.t0_us.value = t0_us
+        self.shared.go.set()
+
+    @property
+    def t0_us(self) -> int:
+        return self.shared.t0_us.value
+
+    def _request_stop(self) -> None:
+        self.shared.stop.set()
+
+    def _stopping(self) -> bool:
+        return self.shared.stop.is_set()
+
+    def _cameras_running(self) -> bool:
+        return any(c is not None for c in self.conns)
+
+    def _receive(self, pending: dict, done: int, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for the camera chains' messages and handle them; then
+        look after the workers (a crashed one is restarted)."""
+        live_conns = [c for c in self.conns if c is not None]
+        for conn in connection.wait(live_conns, timeout=timeout_s) if live_conns else []:
+            try:
+                while True:
+                    self._handle(conn.recv(), pending, done)
+                    if not conn.poll():
+                        break
+            except (EOFError, OSError):
+                self._lost(conn)
+        self._check_workers()
+
+    def _send_expectation(self, frame: int, nxt) -> None:
+        """The predictions for the next frame, to every camera's 2DPM, after ``frame``."""
+        self.shared.put_priors(nxt.frame, nxt.priors)
+        self.shared.head_done.value = frame
+        for credits in self.credits:
+            if credits is not None:
+                credits.release()
+
+    def _thumbnails(self, frame: int) -> dict:
+        """camera name -> a small JPEG of its image of ``frame`` (for the viewer)."""
+        import cv2  # noqa: PLC0415
+
+        out = {}
+        for c in self.cams:
+            small = cv2.resize(self.shared.image(c, frame), (160, 120), interpolation=cv2.INTER_AREA)
+            ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
+            if ok:
+                out[self.inputs.rig[c].name] = jpeg.tobytes()
+        return out
+
+    def _close_transport(self) -> None:
+        self.shared.stop.set()
+        for proc in self.workers:
+            if proc is not None:
+                proc.join(timeout=3.0)
+                if proc.is_alive():
+                    proc.terminate()
+                    proc.join(timeout=2.0)
+        for conn in self.conns:
+            if conn is not None:
+                conn.close()
+
+    def _free_transport(self) -> None:
+        """What the transport holds that outlives the process (shared memory)."""
+        if getattr(self, "shared", None) is not None:
+            self.shared.close()
+            self.shared = None
 
     def _timed_head(self) -> None:
         """Each head node's ``process`` timed into the stats (per-stage ms)."""
@@ -458,31 +544,27 @@ class LiveRunner:
                 res = getattr(self, name, None)
                 if res is not None:
                     (res.stop if name == "viewer" else res.close)()
-            if getattr(self, "shared", None) is not None:
-                self.shared.close()
+            self._free_transport()
             raise
         stop = {"signal": None}
 
         def on_signal(signum, _frame):
             stop["signal"] = signum
-            self.shared.stop.set()
+            self._request_stop()
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            self._say(f"starting {len(self.groups)} camera worker(s) for {len(self.cams)} camera(s); "
+            self._say(f"starting {self._describe_cameras()}; "
                       "compiling the kernels (loaded from numba's cache after the first run) ...")
             self._warm_head()
-            for w in range(len(self.groups)):
-                self._start_worker(w, tuple(0 for _ in self.groups[w]))
-            self._wait_ready()
+            self._start_cameras()
             if self.viewer is not None and self.cfg.wait_viewer_s > 0 and not self.viewer.clients:
                 self._say(f"waiting up to {self.cfg.wait_viewer_s:g} s for a viewer at {self.viewer.url} ...")
                 t_end = time.monotonic() + self.cfg.wait_viewer_s
-                while not self.viewer.clients and time.monotonic() < t_end and not self.shared.stop.is_set():
+                while not self.viewer.clients and time.monotonic() < t_end and not self._stopping():
                     time.sleep(0.1)
             # one start time for every camera's paced source, a moment ahead of now
-            self.shared.t0_us.value = monotonic_us() + 50_000
-            self.shared.go.set()
+            self._go(monotonic_us() + 50_000)
             self._say(f"ready in {time.perf_counter() - t_setup:.1f} s; running "
                       f"({'paced at %g fps' % self.fps if self.cfg.realtime else 'unpaced'}; Ctrl-C stops)")
             self.stats.started = time.perf_counter()
@@ -522,21 +604,12 @@ class LiveRunner:
         pending: dict[int, dict] = {}  # frame -> {"t_us", "first" (monotonic s), "views": {c: tracked}}
         done = -1
         last_status = time.monotonic()
-        while not self.shared.stop.is_set():
+        while not self._stopping():
             if cfg.max_frames is not None and self.stats.frame_sets >= cfg.max_frames:
                 break
-            live_conns = [c for c in self.conns if c is not None]
-            if not live_conns and not pending:
+            if not self._cameras_running() and not pending:
                 break
-            for conn in connection.wait(live_conns, timeout=0.005) if live_conns else []:
-                try:
-                    while True:
-                        self._handle(conn.recv(), pending, done)
-                        if not conn.poll():
-                            break
-                except (EOFError, OSError):
-                    self._lost(conn)
-            self._check_workers()
+            self._receive(pending, done, 0.005)
             ready = self._ready_frames(pending, done)
             if ready:
                 if not cfg.lossless and len(ready) > 1:
@@ -576,7 +649,7 @@ class LiveRunner:
             # views are matched by capture time: the frame-set is the capture's slot of
             # the session's frame period since the common start (a file's frame f is slot
             # f; independent live cameras land in the slot of their grab time)
-            frame = round((t_us - self.shared.t0_us.value) * self.fps / 1e6)
+            frame = round((t_us - self.t0_us) * self.fps / 1e6)
             if frame <= done:
                 self.stats.stale_views += 1
                 return
@@ -637,12 +710,7 @@ class LiveRunner:
         if scene is not None and scene.ball.hit:
             self.summary.count("ball_hits")
         # the predictions for the next frame, to every camera's 2DPM
-        nxt = self.head.expectation
-        self.shared.put_priors(nxt.frame, nxt.priors)
-        self.shared.head_done.value = frame
-        for credits in self.credits:
-            if credits is not None:
-                credits.release()
+        self._send_expectation(frame, self.head.expectation)
         for fl in out.perceived.flags + out.flags:
             self.summary.count(fl.split(":")[0])
         if self.writers is not None:
@@ -672,14 +740,9 @@ class LiveRunner:
         self.viewer.publish(frame_message(scene, self.inputs.rig.names, hud))
         now = time.monotonic()
         if self.cfg.thumbnails_hz > 0 and now - self._last_thumb > 1.0 / self.cfg.thumbnails_hz:
-            import cv2  # noqa: PLC0415
-
             self._last_thumb = now
-            for c in self.cams:
-                small = cv2.resize(self.shared.image(c, scene.frame), (160, 120), interpolation=cv2.INTER_AREA)
-                ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
-                if ok:
-                    self.viewer.publish_thumbnail(self.inputs.rig[c].name, jpeg.tobytes())
+            for name, jpeg in self._thumbnails(scene.frame).items():
+                self.viewer.publish_thumbnail(name, jpeg)
 
     # -- faults -----------------------------------------------------------------------
     def _lost(self, conn) -> None:
@@ -732,16 +795,7 @@ class LiveRunner:
         sys.stderr.flush()
 
     def _close(self) -> None:
-        self.shared.stop.set()
-        for proc in self.workers:
-            if proc is not None:
-                proc.join(timeout=3.0)
-                if proc.is_alive():
-                    proc.terminate()
-                    proc.join(timeout=2.0)
-        for conn in self.conns:
-            if conn is not None:
-                conn.close()
+        self._close_transport()
         if self.writers is not None:
             per_w, pose_w = self.writers
             per_w.close()
@@ -755,7 +809,11 @@ class LiveRunner:
             if self.vmc.errors:
                 self.summary.warn(f"VMC: {self.vmc.errors} frame(s) could not be sent ({self.vmc.last_error})")
         self.head.close()
-        self.shared.close()
+        self._free_transport()
+        from blobmocap.runtime.checks import warn_session  # noqa: PLC0415
+
+        # blobs never found, the facing never measured, a stature the head contradicts
+        warn_session(self.summary, self.head.checks, self.inputs.paths.root / "session.toml", self.inputs.info.height_m)
         self.summary.live = {**self.stats.as_dict(), "cameras": len(self.cams), "workers": len(self.groups),
                              "graph": {"camera": list(CAMERA_CHAIN), "head": list(HEAD_CHAIN)}}
         self.summary.seconds = self.stats.seconds
