@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blobmocap.conventions import BLOBS
+from blobmocap.runtime.checks import SessionChecks
 from blobmocap.types import Blobs3D, Expectation, Perceived, PoseFrame, ViewFrame, ViewSet
 
 #: The nodes in order, for documentation, the status line and the per-stage timings.
@@ -303,6 +304,8 @@ class Head:
             self.smooth = SmoothNode().open(self.pose.stage, settings)
         self.scene = SceneNode().open(settings) if settings.scene else None
         self.expectation = self.predict.expect(0)
+        # what the whole run saw, for its closing warnings (runtime/checks.py)
+        self.checks = SessionChecks()
         return self
 
     def nodes(self) -> dict[str, object]:
@@ -317,9 +320,12 @@ class Head:
 
     def perceive(self, vs: ViewSet) -> Perceived:
         """Association, fusion, prediction of the next frame, blob rules."""
-        fused = self.fuse.process(self.associate.process(vs))
+        assoc = self.associate.process(vs)
+        fused = self.fuse.process(assoc)
         self.expectation = self.predict.process(fused)
-        return self.rules.process(fused)
+        per = self.rules.process(fused)
+        self.checks.add(per, assoc.assoc.facing)
+        return per
 
     def fit(self, p: Perceived) -> PoseFrame:
         out = self.pose.process(p)

@@ -1,0 +1,152 @@
+"""Nothing silently wrong (issue 14, deliverable 4): a blob never found over a session,
+the facing never measured, or a given stature that the head blob contradicts by more than
+5 cm is a warning in summary.json and on the terminal, from process and from live."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from blobmocap.cli import main
+from blobmocap.conventions import BLOB_INDEX, BLOBS
+from blobmocap.io.session import read_session_info, write_session_info
+from blobmocap.io.summary import RunSummary
+from blobmocap.runtime.checks import STATURE_TOL_M, SessionChecks, warn_session
+
+DEMO = Path(__file__).resolve().parents[2] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
+B = len(BLOBS)
+
+
+# -- the checks on made-up frames -----------------------------------------------------
+def _frame(count, views, head_z=1.6):
+    """A Perceived-like frame: one view with the given per-blob pixel counts, fused blobs
+    with the given view counts, the head at ``head_z``."""
+    xyz = np.zeros((B, 3))
+    xyz[BLOB_INDEX["head"], 2] = head_z
+    bl = SimpleNamespace(count=np.asarray(count))
+    return SimpleNamespace(blobs2d=(bl, None), blobs3d=SimpleNamespace(xyz=xyz, views=np.asarray(views)))
+
+
+def _head_z(stature_m: float) -> float:
+    """The head blob's height that body/stature.py reads as ``stature_m`` (it is linear in it)."""
+    from blobmocap.body.stature import estimate_stature  # noqa: PLC0415
+
+    return 1.6 * stature_m / estimate_stature(np.full(20, 1.6)).stature_m
+
+
+def _checked(frames, facing, height=None) -> RunSummary:
+    checks = SessionChecks()
+    for per in frames:
+        checks.add(per, facing)
+    summary = RunSummary(echo=False)
+    warn_session(summary, checks, Path("s/session.toml"), height)
+    return summary
+
+
+def test_a_clean_session_gives_no_warning() -> None:
+    z = _head_z(1.75)  # the head of a 1.75 m subject
+    summary = _checked([_frame([50] * B, [2] * B, z) for _ in range(20)], np.array([1.0, 0.0, 0.0]), 1.75)
+    assert summary.warnings == []
+    assert summary.subject["stature_measured_m"] == pytest.approx(1.75, abs=1e-3)
+
+
+def test_each_problem_is_one_warning() -> None:
+    count = [50] * B
+    count[BLOB_INDEX["left_foot"]] = 0  # never in a view
+    views = [2] * B
+    views[BLOB_INDEX["left_foot"]] = 0
+    views[BLOB_INDEX["right_hand"]] = 0  # in a view, never fused
+    z = _head_z(1.70 + STATURE_TOL_M + 0.02)
+    summary = _checked([_frame(count, views, z) for _ in range(20)], np.full(3, np.nan), 1.70)
+    text = "\n".join(summary.warnings)
+    assert len(summary.warnings) == 4, text
+    assert "left_foot blob never found in any view" in text and "'socks'" in text
+    assert "right_hand blob found in the views but never located in 3-D" in text
+    assert "facing was never measured" in text
+    assert "subject.height_m is 1.70 m but the head blob measures 1.77 m" in text
+    assert summary.counts["never_found:left_foot"] == 1 and summary.counts["stature_disagrees"] == 1
+
+
+def test_a_clamped_stature_beyond_the_same_end_is_no_contradiction() -> None:
+    # a 2.20 m subject's head gives 2.10 m (clamped): 2.20 m given is not contradicted ...
+    frames = [_frame([50] * B, [2] * B, _head_z(2.2)) for _ in range(20)]
+    assert _checked(frames, np.array([0.0, 1.0, 0.0]), 2.20).warnings == []
+    # ... but 1.70 m given is
+    assert len(_checked(frames, np.array([0.0, 1.0, 0.0]), 1.70).warnings) == 1
+
+
+def test_no_frames_no_warnings() -> None:
+    assert _checked([], np.full(3, np.nan), 1.70).warnings == []
+
+
+# -- end to end: process and live -----------------------------------------------------
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory) -> Path:
+    """A 0.8 s, 3-camera session as PNG frames (subject 1.70 m, session.toml says so)."""
+    out = tmp_path_factory.mktemp("checks") / "base"
+    assert main(["synth", "--bvh", str(DEMO), "--out", str(out), "--seconds", "0.8", "--cameras", "3", "--images",
+                 "--quiet", "--seed", "5"]) == 0
+    return out
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("videos", "output", "colors.toml"))
+    (dst / "videos").symlink_to(src / "videos", target_is_directory=True)
+    return dst
+
+
+def _without_skin(src: Path, dst: Path) -> Path:
+    """A copy whose skin patches show a magenta nobody wears: no skin is ever found."""
+    s = _copy(src, dst)
+    for p in (s / "colors" / "skin").glob("*.png"):
+        p.unlink()
+    ramp = np.linspace(0.3, 1.0, 40)[None, :, None]
+    bgr = np.clip(np.rint(np.array([200.0, 40.0, 200.0]) * ramp * np.ones((30, 1, 1))), 0, 255).astype(np.uint8)
+    assert cv2.imwrite(str(s / "colors" / "skin" / "magenta.png"), bgr)
+    return s
+
+
+def _warnings(s: Path) -> list[str]:
+    return json.loads((s / "output" / "summary.json").read_text())["warnings"]
+
+
+def test_process_warns_when_the_head_is_never_found(rendered: Path, tmp_path: Path, capsys) -> None:
+    s = _without_skin(rendered, tmp_path / "s")
+    assert main(["process", str(s), "--quiet", "--max-frames", "12"]) == 0
+    err = capsys.readouterr().err
+    found = [w for w in _warnings(s) if w.startswith("head blob never found in any view")]
+    assert len(found) == 1 and "'skin'" in found[0]
+    assert "warning: head blob never found" in err  # on the terminal too
+    assert any(w.startswith("left_hand blob never found") for w in _warnings(s))
+    assert not [w for w in _warnings(s) if "torso blob" in w or "foot blob" in w]  # the others were found
+
+
+def test_process_warns_when_the_given_stature_is_contradicted(rendered: Path, tmp_path: Path, capsys) -> None:
+    s = _copy(rendered, tmp_path / "s")
+    info = read_session_info(s)
+    write_session_info(s, fps=info.fps, height_m=1.90, colors_rgb=info.colors_rgb)  # the subject is 1.70 m
+    assert main(["process", str(s), "--quiet", "--max-frames", "20"]) == 0
+    err = capsys.readouterr().err
+    warnings = _warnings(s)
+    stature = [w for w in warnings if "subject.height_m is 1.90 m but the head blob measures" in w]
+    assert len(stature) == 1 and "session.toml" in stature[0] and stature[0] in err
+    assert not [w for w in warnings if "never found" in w or "never located" in w or "facing" in w], warnings
+    measured = json.loads((s / "output" / "summary.json").read_text())["subject"]["stature_measured_m"]
+    assert 1.55 < measured < 1.80
+
+
+@pytest.mark.slow
+def test_live_warns_when_the_head_is_never_found(rendered: Path, tmp_path: Path) -> None:
+    from blobmocap.runtime.live import LiveConfig, run_live  # noqa: PLC0415
+
+    s = _without_skin(rendered, tmp_path / "s")
+    cfg = LiveConfig(realtime=False, lossless=True, smooth=False, publish=None, status=False, workers=1, max_frames=12)
+    summary, _ = run_live(s, cfg)
+    assert any(w.startswith("head blob never found in any view") for w in summary.warnings)
+    assert any(w.startswith("head blob never found in any view") for w in _warnings(s))
