@@ -30,7 +30,8 @@ def _frame(count, views, head_z=1.6):
     xyz = np.zeros((B, 3))
     xyz[BLOB_INDEX["head"], 2] = head_z
     bl = SimpleNamespace(count=np.asarray(count))
-    return SimpleNamespace(blobs2d=(bl, None), blobs3d=SimpleNamespace(xyz=xyz, views=np.asarray(views)))
+    cuffs = SimpleNamespace(xyz=np.full((4, 3), np.nan), held=np.zeros(4, bool))  # no ankles: no stride correction
+    return SimpleNamespace(blobs2d=(bl, None), blobs3d=SimpleNamespace(xyz=xyz, views=np.asarray(views)), cuffs3d=cuffs)
 
 
 def _head_z(stature_m: float) -> float:

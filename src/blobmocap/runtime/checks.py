@@ -29,9 +29,9 @@ STATURE_TOL_M = 0.05
 
 class SessionChecks:
     """Per run: which blobs were found in some view (``seen_2d``, (B,) bool) and fused in
-    3-D (``seen_3d``), whether the facing was ever measured, and the fused head blob's
-    height on every frame (m, NaN where not fused; 8 bytes a frame, ~0.9 MB an hour at
-    30 fps) for the stature."""
+    3-D (``seen_3d``), whether the facing was ever measured, and on every frame the fused
+    head blob's height and ankle cuffs (m, NaN where not fused or held; 56 bytes a frame,
+    ~6 MB an hour at 30 fps) for the stature (body/stature.py)."""
 
     def __init__(self) -> None:
         self.frames = 0
@@ -39,6 +39,7 @@ class SessionChecks:
         self.seen_3d = np.zeros(len(BLOBS), bool)
         self.facing_measured = False
         self._head_z: list[float] = []
+        self._ankles: list[np.ndarray] = []
 
     def add(self, per, facing) -> None:
         """One frame: per a types.Perceived, facing the association's (3,) (NaN = none yet)."""
@@ -52,11 +53,18 @@ class SessionChecks:
             self.facing_measured = True
         h = BLOB_INDEX["head"]
         self._head_z.append(float(b3.xyz[h, 2]) if b3.views[h] > 0 else float("nan"))
+        cuffs = per.cuffs3d  # rows 2, 3: the ankles (stages/track2d.CUFFS); as graph.cuff_hints
+        self._ankles.append(np.where(np.asarray(cuffs.held)[2:, None], np.nan, cuffs.xyz[2:]))
 
     @property
     def head_z(self) -> np.ndarray:
         """(F,) float64 m, the fused head blob's z per frame (NaN = not fused)."""
         return np.asarray(self._head_z, dtype=np.float64)
+
+    @property
+    def ankles(self) -> np.ndarray:
+        """(F, 2, 3) float64 m, the fused left and right ankle cuffs per frame (NaN = none)."""
+        return np.asarray(self._ankles, dtype=np.float64).reshape(-1, 2, 3)
 
 
 def warn_session(summary, checks: SessionChecks, session_toml: Path, given_height_m: float | None) -> None:
@@ -83,7 +91,7 @@ def warn_session(summary, checks: SessionChecks, session_toml: Path, given_heigh
                      "the feet and the trouser cuffs above them); left and right of the hands and feet are guesses")
     if given_height_m is None:
         return
-    est = estimate_stature(checks.head_z)
+    est = estimate_stature(checks.head_z, checks.ankles)  # as the no-height pre-pass measures it
     if est is None:
         return  # the head too seldom fused: warned about above, or too short a run to tell
     summary.subject["stature_measured_m"] = round(est.stature_m, 4)
