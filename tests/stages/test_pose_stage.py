@@ -533,6 +533,23 @@ def test_calibrate_measures_the_subject_from_a_session() -> None:
         stage.calibrate(xyz, hints[:-1])
 
 
+def test_calibrate_says_how_sure_each_measurement_is() -> None:
+    """The estimate carries a jackknife spread per quantity: small for what the session
+    measures well (the cuff offset, the arm), 0 for what it does not measure (the legs
+    keep the prior's ratios), and larger when the cuffs are noisier."""
+    prior, truth, q, J, xyz, hints, cfg = _narrow_subject()
+    est = PoseStage().open(prior, cfg).calibrate(xyz, hints)
+    sp = est.spread
+    assert sp is not None and set(sp) >= {"upper_arm", "thigh", "shoulder_half_width", "foot_blob_m", "head_lean_rad"}
+    assert sp["thigh"] == 0.0 and sp["shank"] == 0.0  # not measured: the prior's
+    assert sp["arm_hint_offset_m"] < 0.003  # exact cuffs: the same median in every block
+    assert 0.0 < sp["upper_arm"] < 0.02
+    rng = np.random.default_rng(7)
+    noisy = hints + rng.normal(0.0, 0.01, hints.shape)
+    sp2 = PoseStage().open(prior, cfg).calibrate(xyz, noisy).spread
+    assert sp2["arm_hint_offset_m"] > sp["arm_hint_offset_m"]
+
+
 def test_online_estimation_settles_and_freezes() -> None:
     """Online, the estimate follows the data over the first ``estimate_s`` (60 frames at
     30 fps) and then stays; every frame stays fast enough for video rate."""

@@ -44,8 +44,8 @@ from blobmocap.runtime.checks import warn_session
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
 from blobmocap.types import Perceived  # noqa: F401  (re-exported)
 
-__all__ = ["SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs", "process_session",
-           "draw_overlay"]
+__all__ = ["MEASURED", "SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs",
+           "measured_subject", "process_session", "draw_overlay"]
 
 #: Shoulder-level slices (stages/shoulder_slice.py) and the trunk's axis are measured this
 #: often, s (every 3rd frame at 30 fps).
@@ -130,6 +130,35 @@ def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: Run
     summary.subject.update({"stature_m": round(est.stature_m, 4), "stature_from": "head blob",
                             "stature_spread_m": round(est.spread_m, 4), "stature_frames": est.frames})
     return est.stature_m
+
+
+#: What ``summary.json``'s ``subject.measured`` lists, and how each is measured (the
+#: others are the stature's prior ratios).
+MEASURED = {
+    "upper_arm": "wrists' reach", "forearm": "wrists' reach", "shoulder_height": "wrists' reach",
+    "shoulder_half_width": "shoulder slices or the wrists' reach", "torso_below_neck_m": "head-torso blob distance",
+    "foot_blob_m": "foot blob - ankle cuff", "arm_hint_offset_m": "hand blob - wrist cuff",
+    "head_lean_rad": "head - torso blob lean",
+}
+
+
+def measured_subject(est) -> dict:
+    """summary.json's ``subject.measured``: per quantity the pose stage measures from the
+    session (a :class:`~blobmocap.stages.pose.SubjectEstimate`), its value (m, rad for
+    the lean), its spread (the jackknife standard error over stretches of the session,
+    ``SubjectEstimate.spread``) and what it is measured from."""
+    dims, spread = dataclasses.asdict(est.dims), est.spread or {}
+    values = {**dims, "torso_below_neck_m": est.torso_below_neck_m, "foot_blob_m": est.foot_blob_m,
+              "arm_hint_offset_m": est.arm_hint_offset_m, "head_lean_rad": est.head_lean_rad}
+    out = {}
+    for name, source in MEASURED.items():
+        v = values.get(name)
+        if v is None:
+            continue
+        sd = spread.get(name)
+        out[name] = {"value": round(float(v), 4), "spread": None if sd is None or not np.isfinite(sd) else round(sd, 4),
+                     "from": source}
+    return out
 
 
 def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
@@ -227,7 +256,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             summary.subject |= {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
-                               "shoulders_from": shoulders, "frames": est.frames}
+                               "shoulders_from": shoulders, "frames": est.frames,
+                               "measured": measured_subject(est)}
         # Pass 2: the IK on every frame, and the exports. The BVH's skeleton is the one the
         # IK fits with (the session's measured proportions, not the height's prior), so
         # that a BVH reader puts the joints where joints3d.csv has them.

@@ -111,6 +111,7 @@ __all__ = [
     "PoseConfig",
     "PoseStage",
     "SubjectEstimate",
+    "estimate_spread",
     "estimate_subject",
     "fit_reach_sphere",
     "fit_shoulder_breadth",
@@ -282,6 +283,7 @@ class PoseConfig:
     estimate_s: float = 10.0
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
+    fit_legs: bool = False
     fit_sigma_m: float = 0.04
     arm_reach_flexion_rad: float = 0.0
     estimate_every_s: float = 0.5
@@ -429,6 +431,7 @@ class SubjectEstimate:
     shoulder_half_width_m : m or None, the shoulders' half breadth measured in the images
         (:func:`fit_shoulder_breadth`); None: fitted from the wrists' reach, or the prior's.
     frames : frames the estimate rests on (0 = the prior alone).
+    spread : see the field's comment.
     """
 
     dims: BodyDims
@@ -440,6 +443,11 @@ class SubjectEstimate:
     head_lean_rad: float | None = None
     frames: int = 0
     shoulder_half_width_m: float | None = None
+    #: how sure each measured quantity is: a jackknife standard error over contiguous
+    #: blocks of the session (:func:`estimate_spread`; m, rad for ``head_lean_rad``), by
+    #: BodyDims field name and ``foot_blob_m``, ``arm_hint_offset_m``, ``head_lean_rad``;
+    #: None before :meth:`PoseStage.calibrate`
+    spread: dict | None = None
 
     @classmethod
     def from_prior(cls, dims: BodyDims, config: PoseConfig) -> SubjectEstimate:
@@ -677,7 +685,13 @@ class PoseStage:
             self._collect_only, self._est_frozen = True, False
             self._run(xyz, hints)
             self._collect_only = False
-            self._set_estimate(estimate_subject(self._samples, first, self.config))
+            final = estimate_subject(self._samples, first, self.config)
+            spread = estimate_spread(self._samples, first, self.config)
+            if slices is not None and final.shoulder_half_width_m is not None:
+                spread["shoulder_half_width"] = _jackknife(
+                    samples, lambda x: fit_shoulder_breadth(x, self.prior_dims, self.config) or math.nan
+                )
+            self._set_estimate(dataclasses.replace(final, spread=spread))
             self._est_frozen = True
         self._heading_plan = None
         if self.heading_smooth_frames is not None:
@@ -1302,10 +1316,71 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
             shoulder_half_width=min(max(float(c[1]), 0.3 * d.shoulder_half_width), 2.0 * d.shoulder_half_width),
             shoulder_height=min(max(float(c[2]), 0.5 * d.neck_height), 1.3 * d.neck_height),
         )
+    legs = reach[reach[:, 0] >= 2]
+    if config.fit_legs and len(legs) >= 2 * _MIN_SAMPLES:
+        pts = legs[:, 1:].copy()
+        pts[legs[:, 0] == 3, 1] *= -1.0  # the right leg mirrored onto the left
+        leg0 = d.thigh + d.shank
+        s = config.fit_sigma_m
+        # the hips' height (body z, i.e. how far below the head the pelvis sits) and the
+        # leg's length; the hips' breadth stays the prior's
+        c, leg = fit_reach_sphere(pts, np.array([0.0, d.hip_half_width, 0.0]), leg0, (2,), np.full(2, s))
+        k = min(max(leg / leg0, 0.8), 1.2)
+        up = min(max(float(c[2]), -0.15 * d.neck_height), 0.15 * d.neck_height)
+        dims = dataclasses.replace(
+            dims, thigh=d.thigh * k, shank=d.shank * k, neck_height=d.neck_height - up,
+            shoulder_height=dims.shoulder_height - up,
+        )
     n = int(max(hand.size, foot.size, lean.size) // 2)
     return SubjectEstimate(
         dims, prior.hand_blob_m, foot_blob, arm_off, leg_off, prior.torso_below_neck_m, head_lean, n, measured
     )
+
+
+#: Contiguous blocks of a session's samples in :func:`estimate_spread`'s jackknife.
+JACKKNIFE_BLOCKS = 5
+
+
+def _jackknife(values, fit, blocks: int = JACKKNIFE_BLOCKS) -> float:
+    """The jackknife standard error of ``fit(values)`` (values in frame order): refitted
+    with each of ``blocks`` contiguous blocks left out. NaN with too few values."""
+    values = np.asarray(values)
+    n = len(values)
+    if n < blocks:
+        return math.nan
+    reps = np.array([fit(np.concatenate([values[: n * b // blocks], values[n * (b + 1) // blocks:]]))
+                     for b in range(blocks)], dtype=np.float64)
+    return float(math.sqrt((blocks - 1) / blocks * np.sum((reps - reps.mean()) ** 2)))
+
+
+def estimate_spread(samples: dict[str, list], prior: SubjectEstimate, config: PoseConfig,
+                    blocks: int = JACKKNIFE_BLOCKS) -> dict[str, float]:
+    """How sure :func:`estimate_subject`'s answer is: the jackknife standard error of each
+    of its quantities over ``blocks`` contiguous blocks of every sample list (the samples
+    are in frame order, so a block is a stretch of the session: a quantity that only one
+    stretch measures, or that drifts, shows a large spread). Returns {BodyDims field:
+    m, "foot_blob_m": m, "arm_hint_offset_m": m, "head_lean_rad": rad}; a quantity the
+    samples do not measure (its prior's) has a spread of 0."""
+    def drop(b: int) -> dict[str, list]:
+        out = {}
+        for k, v in samples.items():
+            n = len(v)
+            out[k] = list(v[: n * b // blocks]) + list(v[n * (b + 1) // blocks:])
+        return out
+
+    reps = [estimate_subject(drop(b), prior, config) for b in range(blocks)]
+
+    def se(vals) -> float:
+        vals = np.array(vals, dtype=np.float64)
+        if np.all(vals == vals[0]):
+            return 0.0  # not measured (the prior's), or measured the same from every block
+        return float(math.sqrt((blocks - 1) / blocks * np.sum((vals - vals.mean()) ** 2)))
+
+    out = {f.name: se([getattr(r.dims, f.name) for r in reps]) for f in dataclasses.fields(BodyDims)}
+    out["foot_blob_m"] = se([r.foot_blob_m for r in reps])
+    out["arm_hint_offset_m"] = se([r.arm_hint_offset_m for r in reps])
+    out["head_lean_rad"] = se([r.head_lean_rad or 0.0 for r in reps])
+    return out
 
 
 def _plan_row(plan: np.ndarray | None, frame: int | None) -> np.ndarray | None:
