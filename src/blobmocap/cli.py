@@ -56,6 +56,8 @@ def _color(text: str) -> tuple[str, tuple[int, int, int]]:
 
 def _writable_dir(path: Path) -> Path:
     """Create ``path`` (and parents) and check that files can be written there."""
+    if path.exists() and not path.is_dir():
+        raise InputError(path, "output folder is not writable (a file is in its place)")
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / ".blobmocap-write-test"
@@ -171,6 +173,8 @@ def _add_process(sub) -> None:
 def _run_process(args) -> int:
     from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
 
+    if (args.session / "calibration.toml").exists():
+        _writable_dir(args.session / "output")  # before the passes, not after them
     summary = process_session(
         args.session, ProcessConfig(overlay=args.overlay, progress=not args.quiet, max_frames=args.max_frames,
                                     smooth=args.smooth)
@@ -399,6 +403,13 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("BLOBMOCAP_STRICT") == "1":
             raise
         print(f"blobmocap: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # a file the run could not write or read (permission, a file where a folder should
+        # be, disk full) that no check above caught: still one line naming it, not a traceback
+        if exc.filename is None or os.environ.get("BLOBMOCAP_STRICT") == "1":
+            raise
+        print(f"blobmocap: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("blobmocap: interrupted; outputs written so far are kept", file=sys.stderr)

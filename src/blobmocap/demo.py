@@ -75,9 +75,11 @@ def accuracy(out: Path) -> tuple[float, str, float, int]:
 def run_demo(out: Path, *, headless: bool, host: str, port: int, wait_s: float, quiet: bool,
              publish: str | None = None) -> int:
     """wait_s: seconds to wait for the first viewer before the capture starts."""
+    from blobmocap.cli import _writable_dir  # noqa: PLC0415
     from blobmocap.runtime.live import LiveConfig, run_live  # noqa: PLC0415
 
     t0 = time.perf_counter()
+    _writable_dir(out / "output")  # one line and exit 2 now, not after the render or from the live run
     if _session_ready(out):
         print(f"demo: reusing the session in {out}/ (remove it to render again)", file=sys.stderr)
     else:

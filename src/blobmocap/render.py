@@ -532,11 +532,10 @@ def render_session(session: Path, cfg: RenderConfig | None = None) -> RenderSumm
                 raise InputError(paths.calibration, f"no camera named {', '.join(unknown)} "
                                                     f"(cameras: {', '.join(rig.names)})")
 
-    out = paths.output / "render"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(out, f"output folder is not writable ({exc.strerror or exc})") from None
+    from blobmocap.cli import _writable_dir  # noqa: PLC0415
+
+    # created and written to once: a read-only folder that exists fails here, not in the encoder
+    out = _writable_dir(paths.output / "render")
 
     if cfg.ball:
         balls, how = simulate_ball(t_us, joints, fps, ball_at=cfg.ball_at, frames=frames)

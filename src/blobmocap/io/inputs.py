@@ -87,10 +87,11 @@ def check_video_rates(videos: list[Path], fps: float, summary) -> None:
                          "the session's fps is used")
 
 
-def learn_colours(paths, colors_rgb: dict | None, summary=None):
-    """Learn the colour model from ``paths.colors`` and write ``paths.colors_model`` with
-    the hash of its inputs (:func:`~blobmocap.colour.colour_inputs_sha256`). The
-    separability report's warnings go to ``summary``. Returns (model, report text)."""
+def learn_colours(paths, colors_rgb: dict | None, summary=None, patches: dict | None = None):
+    """Learn the colour model from ``paths.colors`` (or the ``patches`` already read from
+    it) and write ``paths.colors_model`` with the hash of its inputs
+    (:func:`~blobmocap.colour.colour_inputs_sha256`). The separability report's warnings
+    go to ``summary``. Returns (model, report text)."""
     from blobmocap.colour import (  # noqa: PLC0415
         colour_inputs_sha256,
         learn_colour_model,
@@ -99,7 +100,8 @@ def learn_colours(paths, colors_rgb: dict | None, summary=None):
         separability_report,
     )
 
-    patches = load_patches(paths.colors)
+    if patches is None:
+        patches = load_patches(paths.colors)
     model = learn_colour_model(patches)
     report, _ = separability_report(model, patches)
     if summary is not None:
@@ -121,7 +123,13 @@ def colour_lut(paths, summary, colors_rgb: dict | None = None):
     while colors/ holds patches to learn from, is relearnt with one warning: a stale model
     would otherwise mislabel pixels silently. Without colors/ (a hand-written model) it is
     used as it is."""
-    from blobmocap.colour import build_lut, colour_inputs_sha256, load_colour_model, stored_inputs_sha256  # noqa: PLC0415
+    from blobmocap.colour import (  # noqa: PLC0415
+        build_lut,
+        colour_inputs_sha256,
+        load_colour_model,
+        load_patches,
+        stored_inputs_sha256,
+    )
 
     if paths.colors_model.exists():
         model = load_colour_model(paths.colors_model)
@@ -133,11 +141,13 @@ def colour_lut(paths, summary, colors_rgb: dict | None = None):
             else:
                 why = f"was learnt from other patches or colours than {paths.colors}/ and session.toml have now"
             try:
-                model, _ = learn_colours(paths, colors_rgb, summary)
+                patches = load_patches(paths.colors)
             except InputError:
                 if stored is None:
                     return _checked_lut(paths, model, build_lut)  # no usable patches: the file as it is
                 raise
+            # a colors.toml that cannot be rewritten is an error, not a stale model used silently
+            model, _ = learn_colours(paths, colors_rgb, summary, patches)
             summary.warn(f"{paths.colors_model}: {why}; relearnt from {paths.colors}/ and rewritten")
     else:
         model, _ = learn_colours(paths, colors_rgb, summary)
