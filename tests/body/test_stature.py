@@ -15,18 +15,17 @@ import pytest
 import tomli_w
 
 from blobmocap.body.model import MOCAP_RATIOS
-from blobmocap.body.stature import HEAD_CENTRE_RATIO, LEG_RATIO, STATURE_RANGE_M, estimate_stature
+from blobmocap.body.stature import HEAD_CENTRE_RATIO, POSTURE, STATURE_RANGE_M, estimate_stature
 
 DEMO = Path(__file__).resolve().parents[2] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
-RATIO = HEAD_CENTRE_RATIO
+RATIO = HEAD_CENTRE_RATIO * POSTURE
 
 
 def test_the_head_centre_ratio_is_the_priors_straight_stance() -> None:
     r = MOCAP_RATIOS
     assert HEAD_CENTRE_RATIO == pytest.approx(r["ankle_height"] + r["shank"] + r["thigh"] + r["neck_height"]
                                               + r["head_center"])
-    assert 0.9 < RATIO < 1.0
-    assert LEG_RATIO == pytest.approx(r["thigh"] + r["shank"])
+    assert 0.9 < RATIO < HEAD_CENTRE_RATIO < 1.0
 
 
 def test_a_standing_subject_with_noise() -> None:
@@ -46,25 +45,6 @@ def test_crouching_half_the_time_does_not_lower_it() -> None:
     assert est is not None and abs(est.stature_m - 1.75) < 0.03
     # the 80th-95th percentiles are all standing frames: the stance is steady
     assert est.spread_m < 0.03
-
-
-def test_a_walk_s_spread_legs_are_corrected_for() -> None:
-    """Straight legs spread in a stride lower the head by L - sqrt(L² - (s/2)²): given the
-    ankles, the stride-lowered frames measure the standing stature again."""
-    h, n = 1.80, 300
-    leg = LEG_RATIO * h
-    rng = np.random.default_rng(2)
-    spread = rng.uniform(0.45, 0.7, n)  # always mid-stride: the head never reaches its standing height
-    z = h * RATIO - (leg - np.sqrt(leg * leg - (spread / 2) ** 2))
-    ankles = np.zeros((n, 2, 3))
-    ankles[:, 0, 0], ankles[:, 1, 0] = spread / 2, -spread / 2
-    plain, walked = estimate_stature(z), estimate_stature(z, ankles)
-    assert plain.stature_m < h - 0.02  # the stride's dip reads as a shorter subject
-    assert abs(walked.stature_m - h) < 0.005
-    ankles[::2] = np.nan  # unseen ankles: those frames are not corrected
-    assert estimate_stature(z, ankles).stature_m == pytest.approx(walked.stature_m, abs=0.01)
-    with pytest.raises(ValueError):
-        estimate_stature(z, ankles[:10])
 
 
 def test_too_few_frames_or_unseen_heads_give_none() -> None:

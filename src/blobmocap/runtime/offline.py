@@ -40,7 +40,6 @@ from blobmocap.conventions import BLOB_INDEX, time_us
 from blobmocap.io.inputs import load_inputs, load_pipeline_inputs  # noqa: F401  (benches import it here)
 from blobmocap.io.overlay import draw_overlay
 from blobmocap.io.summary import RunSummary
-from blobmocap.runtime.checks import warn_session
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
 from blobmocap.types import Perceived  # noqa: F401  (re-exported)
 
@@ -82,10 +81,10 @@ def _next_images(rig, iters, f: int, summary: RunSummary) -> list:
     return images
 
 
-def _head_heights(inputs, n_frames: int, settings: GraphSettings) -> tuple[np.ndarray, np.ndarray]:
-    """The fused head blob's z (m; NaN where no ray saw it) and the ankle cuffs (F, 2, 3)
-    m (NaN where held) over the first ``n_frames``, from a perception pass with the
-    default height's prior (the pre-pass of a session without a height)."""
+def _head_heights(inputs, n_frames: int, settings: GraphSettings) -> np.ndarray:
+    """The fused head blob's z (m; NaN where no ray saw it) over the first ``n_frames``,
+    from a perception pass with the default height's prior (the pre-pass of a session
+    without a height)."""
     from blobmocap.body.model import BodyDims  # noqa: PLC0415
     from blobmocap.io.inputs import DEFAULT_HEIGHT_M  # noqa: PLC0415
     from blobmocap.io.video import iter_frames  # noqa: PLC0415
@@ -94,17 +93,16 @@ def _head_heights(inputs, n_frames: int, settings: GraphSettings) -> tuple[np.nd
     graph = StageGraph().open(rig, inputs.lut, inputs.backgrounds, BodyDims.from_height(DEFAULT_HEIGHT_M, ratios="mocap"),
                               DEFAULT_HEIGHT_M, settings)
     scratch = RunSummary(echo=False)  # the main pass counts and warns about missing frames
-    z, ankles = np.full(n_frames, np.nan), np.full((n_frames, 2, 3), np.nan)
+    z = np.full(n_frames, np.nan)
     try:
         iters = [iter_frames(p) for p in inputs.videos]
         for f in range(n_frames):
-            per = graph.perceive(f, int(time_us(f, settings.fps)), _next_images(rig, iters, f, scratch))
-            if per.blobs3d.views[head] > 0:
-                z[f] = per.blobs3d.xyz[head, 2]
-            ankles[f] = cuff_hints(per.cuffs3d)[2:]
+            b3 = graph.perceive(f, int(time_us(f, settings.fps)), _next_images(rig, iters, f, scratch)).blobs3d
+            if b3.views[head] > 0:
+                z[f] = b3.xyz[head, 2]
     finally:
         graph.close()
-    return z, ankles
+    return z
 
 
 def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: RunSummary) -> float:
@@ -118,7 +116,7 @@ def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: Run
         return inputs.height_m
     toml = inputs.paths.root / "session.toml"
     n = min(n_frames, max(1, round(STATURE_PASS_S * settings.fps)))
-    est = estimate_stature(*_head_heights(inputs, n, settings)) if n_frames > 0 else None
+    est = estimate_stature(_head_heights(inputs, n, settings)) if n_frames > 0 else None
     if est is None:
         summary.warn(f"{toml}: no subject height, and the head blob was seen too seldom to measure it; "
                      f"assuming {inputs.height_m:.2f} m")
@@ -239,8 +237,6 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             for pair, first, last in perception.relabelled:
                 summary.count(f"relabelled:{pair}", last - first + 1)
                 summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
-        # blobs never found, the facing never measured, a given stature the head contradicts
-        warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m)
         kept_b3 = perception.b3
         kept_hints = [cuff_hints(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
         kept_blobs2d = perception.blobs2d
