@@ -509,6 +509,8 @@ RANDOMISE_OUT = ROOT / "bench" / "results"
 #: Issue 14 targets over the draws.
 RANDOM_TARGETS = {"median_mpjpe_cm": 5.0, "max_mpjpe_cm": 8.0, "swaps_pct_each": 1.0}
 RANDOM_SECONDS = 3.0
+#: ``--hand-poses``: draw k's arms are edited into the k-th of these, in turn.
+HAND_POSES = ("guard", "phone", "crossing", "clasp")
 
 
 def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[dict, dict | None]:
@@ -525,9 +527,13 @@ def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[di
     if path is None:
         rec.update(status="missing", error="clip not found")
         return rec, None
-    session = work / f"draw{k:03d}_seed{seed}_{path.stem}_{args.seconds:g}s"
+    pose = HAND_POSES[k % len(HAND_POSES)] if args.hand_poses else None
+    rec["hand_pose"] = pose
+    session = work / f"draw{k:03d}_seed{seed}_{path.stem}{'_' + pose if pose else ''}_{args.seconds:g}s"
     rec["session"] = str(session)
     settings = {"clip": str(path), "seconds": args.seconds, "draw_seed": seed, "kind": "randomise-v1"}
+    if pose:
+        settings["hand_pose"] = pose
     stamp = session / SYNTH_STAMP
     reused = False
     if args.reuse and stamp.exists():
@@ -540,14 +546,70 @@ def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[di
         try:
             motion = load_motion(path, height_m=draw.subject.stature_m).resample(30.0)
             motion = motion.window(0.0, min(args.seconds, len(motion.joints) / 30.0))
-            synth_session(motion.joints, session, SynthConfig(seed=seed), source=path.name, progress=False, draw=draw)
+            joints = motion.joints
+            if pose:  # the clip's arms edited into a hand pose (studio/hand_poses.py)
+                from blobmocap.studio.hand_poses import POSES  # noqa: PLC0415
+
+                joints = POSES[pose](joints, 30.0)
+            synth_session(joints, session, SynthConfig(seed=seed), source=path.name + (f" ({pose})" if pose else ""),
+                          progress=False, draw=draw)
         except Exception:  # noqa: BLE001 - recorded, the benchmark goes on
             rec.update(status="synth failed", error=_last_lines(traceback.format_exc()))
             return rec, None
         stamp.write_text(json.dumps(settings), encoding="utf-8")
     rec["synth_s"] = None if reused else time.perf_counter() - t0
     rec["reused_render"] = reused
-    return measure_session(session, rec)
+    rec, arrays = measure_session(session, rec)
+    if arrays is not None:
+        arrays = (arrays, hand_pose_classes(session, arrays["truth_b"], draw.subject.stature_m))
+        rec["hand_poses"] = hand_pose_figures([arrays])
+    return rec, arrays
+
+
+#: The hand situations reported separately (studio.hand_poses.truth_hand_classes).
+HAND_CLASSES = {"at_face": "a hand at the face", "together": "hands together",
+                "occluded": "one hand before the other (some camera)", "none": "none of these"}
+
+
+def hand_pose_classes(session: Path, truth_b: np.ndarray, stature_m: float) -> dict[str, np.ndarray]:
+    """Per compared frame, the hand situation of the truth (issue 14, deliverable 3)."""
+    from blobmocap.calib.rig import load_rig  # noqa: PLC0415
+    from blobmocap.studio.hand_poses import truth_hand_classes  # noqa: PLC0415
+
+    cls = truth_hand_classes(truth_b, load_rig(session / "calibration.toml").cameras, stature_m)
+    cls["none"] = ~(cls["at_face"] | cls["together"] | cls["occluded"])
+    return cls
+
+
+def hand_pose_figures(parts: list[tuple[dict, dict]]) -> dict[str, dict]:
+    """Wrist errors and hand swaps on the frames of each hand situation, pooled over
+    ``parts`` ((arrays of measure_session, classes) per session)."""
+    out = {}
+    wl, wr = JOINTS.index("left_wrist"), JOINTS.index("right_wrist")
+    for name in HAND_CLASSES:
+        errs, sw, ev, n = [], 0, 0, 0
+        for arrays, cls in parts:
+            m = cls[name]
+            if not m.any():
+                continue
+            n += int(m.sum())
+            e = joint_errors(arrays["est_j"][m], arrays["truth_j"][m])
+            errs.append(e[:, [wl, wr]].ravel())
+            s = swap_rate(arrays["est_j"][m], arrays["truth_j"][m])["pairs"]["hands"]
+            sw += s["frames_swapped"]
+            ev += s["frames_evaluated"]
+        e = np.concatenate(errs) * 100 if errs else np.zeros(0)
+        e = e[np.isfinite(e)]
+        out[name] = {"frames": n, "wrist_median_cm": float(np.median(e)) if len(e) else float("nan"),
+                     "wrist_p95_cm": float(np.percentile(e, 95)) if len(e) else float("nan"),
+                     "hand_swaps_pct": 100 * sw / ev if ev else float("nan")}
+    return out
+
+
+def hand_pose_table(fig: dict[str, dict]) -> str:
+    rows = [[HAND_CLASSES[k], str(v["frames"]), _f(v["wrist_median_cm"]), _f(v["wrist_p95_cm"]), _f(v["hand_swaps_pct"])]
+            for k, v in fig.items()]
+    return table(["frames with", "frames", "wrist median cm", "wrist p95 cm", "hand swaps %"], rows)
 
 
 def never_found(rec: dict) -> list[str]:
@@ -633,7 +695,7 @@ def plot_factors(path: Path, records: list[dict]) -> None:
     plt.close(fig)
 
 
-def randomise_report(records: list[dict], summary: dict, corr: dict) -> str:
+def randomise_report(records: list[dict], summary: dict, corr: dict, hands: dict | None = None) -> str:
     rows = [[j, _f(v["median_cm"]), _f(v["worst_cm"]), str(v["worst_draw"])] for j, v in summary["per_joint"].items()]
     md = ["## Per joint over the draws (of each draw's median error)",
           table(["joint", "median over draws cm", "worst draw cm", "worst draw"], rows)]
@@ -652,6 +714,9 @@ def randomise_report(records: list[dict], summary: dict, corr: dict) -> str:
         rows.append([str(r["draw"]), Path(r["clip"]).stem, *facs, _f(r["mpjpe"]["mpjpe_cm"]), _f(100 * r["swaps"]["rate"]),
                      ",".join(never_found(r)) or "-"])
     md += ["## Per draw", table(["draw", "clip", *short.values(), "MPJPE cm", "swaps %", "never found"], rows)]
+    if hands:
+        md += ["## Hands at the face, together, one before the other (frames classified from the truth, "
+               "pooled over the draws)", hand_pose_table(hands)]
     rows = [[t["target"], _f(t["value"]), f"<= {t['limit']:g} {t['unit']}" if t["target"] != "at least 24 draws" else ">= 24",
              "met" if t["pass"] else "NOT met", t.get("note", "")] for t in summary["targets"]]
     md += ["## Targets (issue 14)", table(["target", "value", "limit", "result", "note"], rows)]
@@ -669,13 +734,15 @@ def main_randomise(args, raw: list[str]) -> int:
         tmp = Path(tempfile.mkdtemp(prefix="blobmocap-randomise-"))
     work = args.work or tmp
     work.mkdir(parents=True, exist_ok=True)
-    records = []
+    records, parts = [], []
     try:
         for k in range(args.randomise):
             spec = clips[k % len(clips)]
             t0 = time.perf_counter()
-            rec, _ = run_draw(k, spec, resolve_clip(spec, shared), args, work)
+            rec, part = run_draw(k, spec, resolve_clip(spec, shared), args, work)
             records.append(rec)
+            if part is not None:
+                parts.append(part)
             m = _f(rec["mpjpe"]["mpjpe_cm"]) if rec["status"] == "ok" else rec["status"] + ": " + str(rec["error"])
             print(f"draw {k} ({Path(spec).stem}, seed {rec['draw_seed']}): MPJPE {m} cm "
                   f"[{time.perf_counter() - t0:.0f} s]", flush=True)
@@ -684,7 +751,8 @@ def main_randomise(args, raw: list[str]) -> int:
             shutil.rmtree(tmp, ignore_errors=True)
     summary = randomise_summary(records)
     corr = factor_correlations(records)
-    report = randomise_report(records, summary, corr)
+    summary["hand_poses"] = hand_pose_figures(parts) if parts else {}
+    report = randomise_report(records, summary, corr, summary["hand_poses"])
     print("\n" + report)
     out = args.randomise_out
     out.mkdir(parents=True, exist_ok=True)
@@ -727,6 +795,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="issue 14: N randomised subjects and sessions (stature, proportions, garment cut, colours, "
                     f"3-8 cameras, room), round-robin over the clips, {RANDOM_SECONDS:g} s each unless --seconds is "
                     "given; writes randomise.md/.json/.png to --randomise-out (default: 0, off)")
+    ap.add_argument("--hand-poses", action="store_true",
+                    help="with --randomise: edit each draw's arms into a hand pose in turn (guard, phone, crossing, clasp: "
+                    "src/blobmocap/studio/hand_poses.py)")
     ap.add_argument("--randomise-out", type=Path, default=RANDOMISE_OUT,
                     help="folder for randomise.md/.json/.png (default: bench/results)")
     args = ap.parse_args(argv)

@@ -587,11 +587,11 @@ def test_a_hand_found_at_the_head_counts_only_where_it_was_tracked():
     near[LH] = points[0] + [0.0, 0.03, 0.0]
     kept, flags = clear_of_head(assoc, head, Blobs3D(4, 0, near, np.full(B, 4), np.zeros(B, bool)))
     assert flags == () and kept is assoc
-    # 20 cm from the head, or no head: kept
-    assert clear_of_head(assoc, head + [0.0, 0.0, 0.10], lost) == (assoc, ())
+    # 26 cm from the head (beyond HEAD_CLEAR_M, 0.20 m), or no head: kept
+    assert clear_of_head(assoc, head + [0.0, 0.0, 0.15], lost) == (assoc, ())
     assert clear_of_head(assoc, np.full(3, np.nan), lost) == (assoc, ())
     # the threshold scales with the subject's height
-    assert clear_of_head(assoc, head, lost, height_m=1.0)[1] == ()
+    assert clear_of_head(assoc, head, lost, height_m=0.9)[1] == ()  # 0.106 m: the point 0.114 m off is kept
 
 
 def _feet_frame(f, left, right, views_l, views_r):

@@ -844,8 +844,11 @@ class Associate:
 
 
 #: A hand point this near the head blob (m, 1.70 m subject) is only taken when the hand
-#: was tracked there (:func:`clear_of_head`): the head's radius (0.105 m) and a margin.
-HEAD_CLEAR_M = 0.15
+#: was tracked there (:func:`clear_of_head`): the head's radius (0.105 m) and the neck's
+#: bare skin below it (the neck's base is 0.27-0.29 m below the head's centre in the
+#: CMU skeletons, the collar covers its lower part), whose two views' regions make
+#: ghost hand points 0.17-0.19 m from the head (docs/accuracy-notes.md, "Hands at the face").
+HEAD_CLEAR_M = 0.20
 #: ... tracked there: fused in the previous frame no farther from the point than a hand
 #: moves in a frame at this speed (m/s, 1.70 m subject; 0.10 m a frame at 30 fps).
 HEAD_TRACK_MPS = 3.0
