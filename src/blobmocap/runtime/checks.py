@@ -39,7 +39,6 @@ class SessionChecks:
         self.seen_3d = np.zeros(len(BLOBS), bool)
         self.facing_measured = False
         self._head_z: list[float] = []
-        self._ankles: list[np.ndarray] = []
 
     def add(self, per, facing) -> None:
         """One frame: per a types.Perceived, facing the association's (3,) (NaN = none yet)."""
@@ -53,18 +52,11 @@ class SessionChecks:
             self.facing_measured = True
         h = BLOB_INDEX["head"]
         self._head_z.append(float(b3.xyz[h, 2]) if b3.views[h] > 0 else float("nan"))
-        cuffs = per.cuffs3d  # rows 2, 3: the ankles (stages/track2d.CUFFS); as graph.cuff_hints
-        self._ankles.append(np.where(np.asarray(cuffs.held)[2:, None], np.nan, cuffs.xyz[2:]))
 
     @property
     def head_z(self) -> np.ndarray:
         """(F,) float64 m, the fused head blob's z per frame (NaN = not fused)."""
         return np.asarray(self._head_z, dtype=np.float64)
-
-    @property
-    def ankles(self) -> np.ndarray:
-        """(F, 2, 3) float64 m, the fused left and right ankle cuffs per frame (NaN = none)."""
-        return np.asarray(self._ankles, dtype=np.float64).reshape(-1, 2, 3)
 
 
 def warn_session(summary, checks: SessionChecks, session_toml: Path, given_height_m: float | None) -> None:
@@ -91,7 +83,7 @@ def warn_session(summary, checks: SessionChecks, session_toml: Path, given_heigh
                      "the feet and the trouser cuffs above them); left and right of the hands and feet are guesses")
     if given_height_m is None:
         return
-    est = estimate_stature(checks.head_z, checks.ankles)  # as the no-height pre-pass measures it
+    est = estimate_stature(checks.head_z)  # as the no-height pre-pass measures it
     if est is None:
         return  # the head too seldom fused: warned about above, or too short a run to tell
     summary.subject["stature_measured_m"] = round(est.stature_m, 4)

@@ -40,6 +40,7 @@ from blobmocap.conventions import BLOB_INDEX, time_us
 from blobmocap.io.inputs import load_inputs, load_pipeline_inputs  # noqa: F401  (benches import it here)
 from blobmocap.io.overlay import draw_overlay
 from blobmocap.io.summary import RunSummary
+from blobmocap.runtime.checks import warn_session
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
 from blobmocap.types import Perceived  # noqa: F401  (re-exported)
 
@@ -237,6 +238,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             for pair, first, last in perception.relabelled:
                 summary.count(f"relabelled:{pair}", last - first + 1)
                 summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
+        # blobs never found, the facing never measured, a given stature the head contradicts
+        warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m)
         kept_b3 = perception.b3
         kept_hints = [cuff_hints(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
         kept_blobs2d = perception.blobs2d
