@@ -162,6 +162,11 @@ def _add_process(sub) -> None:
         "motion.c3d to SESSION/output/. Learns the colour models first when SESSION/colors.toml is missing.",
     )
     p.add_argument("session", type=Path, help="session folder")
+    p.add_argument("more_sessions", type=Path, nargs="*", metavar="SESSION",
+                   help="more session folders, processed one after the other (or side by side with --ray)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="process the sessions as tasks on the Ray cluster at ADDRESS ('local': one on this "
+                        "machine, on 127.0.0.1); every node must see the session folders at the same paths")
     p.add_argument("--overlay", action="store_true", help="also write output/overlay/<cam>.png and .mp4 (crosses on the blobs)")
     p.add_argument("--max-frames", type=_positive_int, default=None, help="process only the first N frames (default: all)")
     p.add_argument("--smooth", action="store_true",
@@ -173,15 +178,27 @@ def _add_process(sub) -> None:
 def _run_process(args) -> int:
     from blobmocap.runtime.offline import ProcessConfig, process_session  # noqa: PLC0415
 
-    if (args.session / "calibration.toml").exists():
-        _writable_dir(args.session / "output")  # before the passes, not after them
-    summary = process_session(
-        args.session, ProcessConfig(overlay=args.overlay, progress=not args.quiet, max_frames=args.max_frames,
-                                    smooth=args.smooth)
-    )
+    sessions = [args.session, *args.more_sessions]
+    for session in sessions:
+        if (session / "calibration.toml").exists():
+            _writable_dir(session / "output")  # before the passes, not after them
+    config = ProcessConfig(overlay=args.overlay, progress=not args.quiet and args.ray is None and len(sessions) == 1,
+                           max_frames=args.max_frames, smooth=args.smooth)
+    if args.ray is not None:
+        from blobmocap.runtime.ray_runner import process_on_ray  # noqa: PLC0415
+
+        results = process_on_ray(sessions, args.ray, config)
+    else:
+        results = [(session, process_session(session, config)) for session in sessions]
+    for session, summary in results:
+        _report_process(session, summary)
+    return 0
+
+
+def _report_process(session: Path, summary) -> None:
     rate = summary.frames / summary.seconds if summary.seconds > 0 else float("nan")
     print(f"processed {summary.frames} frames x {len(summary.cameras)} cameras in {summary.seconds:.1f} s "
-          f"({rate:.1f} frame-sets/s, decode included); wrote {Path(args.session) / 'output'}/")
+          f"({rate:.1f} frame-sets/s, decode included); wrote {Path(session) / 'output'}/")
     if summary.subject:
         d = summary.subject["dims_m"]
         print(f"subject (the BVH's skeleton): shoulders {200 * d['shoulder_half_width']:.1f} cm apart "
@@ -189,7 +206,6 @@ def _run_process(args) -> int:
               f"forearm {100 * d['forearm']:.1f}, thigh {100 * d['thigh']:.1f}, shank {100 * d['shank']:.1f} cm")
     if summary.warnings:
         print(f"{len(summary.warnings)} warning(s); see output/summary.json")
-    return 0
 
 
 # -- demo --------------------------------------------------------------------------
@@ -224,6 +240,10 @@ def _add_live(sub) -> None:
     p.add_argument("--deadline", type=_positive_float, default=0.030,
                    help="seconds the head waits for a frame's late views before fusing without them (default: 0.03)")
     p.add_argument("--max-frames", type=_positive_int, default=None, help="stop after N frame-sets (default: no limit)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run each camera's chain on the node of the Ray cluster at ADDRESS that declares the "
+                        "resource camera:NAME, the head here ('local': a cluster of this machine, on 127.0.0.1); "
+                        "see README, 'Several machines' (default: worker processes on this machine)")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.set_defaults(run=_run_live)
 
@@ -250,7 +270,7 @@ def _run_live(args) -> int:
     cfg = LiveConfig(devices=devices, realtime=not args.unpaced, lossless=args.unpaced, smooth=not args.no_smooth,
                      publish=publish, vmc=vmc, viewer=(args.host, args.port) if args.viewer else None,
                      workers=args.workers, deadline_s=args.deadline, max_frames=args.max_frames,
-                     status=not args.quiet)
+                     status=not args.quiet, ray=args.ray)
     if (args.session / "calibration.toml").exists():
         _writable_dir(args.session / "output")
     summary, stats = run_live(args.session, cfg)

@@ -260,7 +260,8 @@ class MemorySource(_PacedSource):
 
     images : sequence of N (H, W, 3) uint8 BGR arrays (None entries are delivered as missing
         frames); the arrays are delivered as they are, not copied.
-    fps, realtime, t0_us : as for :class:`FileSource`.
+    fps, realtime, t0_us, start_frame : as for :class:`FileSource` (frame numbers run on
+        across loops, so a restarted camera resumes mid-loop).
     loops : how many times the sequence is delivered, >= 1.
     """
 
@@ -272,6 +273,7 @@ class MemorySource(_PacedSource):
         realtime: bool = False,
         loops: int = 1,
         t0_us: int | None = None,
+        start_frame: int = 0,
     ) -> None:
         images = list(images)
         if not images:
@@ -281,7 +283,7 @@ class MemorySource(_PacedSource):
                 raise ValueError(f"{camera}: images[{i}]: expected (H, W, 3) uint8, got {img.shape} {img.dtype}")
         if loops < 1:
             raise ValueError(f"{camera}: loops: expected >= 1, got {loops}")
-        super().__init__(camera, fps, realtime=realtime, t0_us=t0_us, start_frame=0)
+        super().__init__(camera, fps, realtime=realtime, t0_us=t0_us, start_frame=start_frame)
         self.images = images
         self.loops = int(loops)
 

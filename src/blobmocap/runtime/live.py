@@ -110,6 +110,9 @@ class LiveConfig:
     ring_slots: int = 4
     internal_width: int = 320
     kernel: str = "numba"
+    #: the camera chains on a Ray cluster at this address ("local": one on this machine,
+    #: on loopback) instead of local worker processes (runtime/ray_runner.py)
+    ray: str | None = None
 
 
 @dataclass
@@ -233,7 +236,7 @@ def _make_source(inputs, cfg: LiveConfig, c: int, start_frame: int):
     path = inputs.videos[c]
     if cfg.source == "memory":
         images = list(iter_frames(path))
-        return MemorySource(images, cam.name, fps, realtime=cfg.realtime, loops=cfg.loops)
+        return MemorySource(images, cam.name, fps, realtime=cfg.realtime, loops=cfg.loops, start_frame=start_frame)
     return FileSource(path, cam.name, fps, realtime=cfg.realtime, start_frame=start_frame)
 
 
@@ -483,6 +486,10 @@ class LiveRunner:
         for conn in self.conns:
             if conn is not None:
                 conn.close()
+
+    def _transport_info(self) -> dict:
+        """What summary.json's ``live`` says about where the camera chains ran."""
+        return {"runner": "local"}
 
     def _free_transport(self) -> None:
         """What the transport holds that outlives the process (shared memory)."""
@@ -815,7 +822,8 @@ class LiveRunner:
         # blobs never found, the facing never measured, a stature the head contradicts
         warn_session(self.summary, self.head.checks, self.inputs.paths.root / "session.toml", self.inputs.info.height_m)
         self.summary.live = {**self.stats.as_dict(), "cameras": len(self.cams), "workers": len(self.groups),
-                             "graph": {"camera": list(CAMERA_CHAIN), "head": list(HEAD_CHAIN)}}
+                             "graph": {"camera": list(CAMERA_CHAIN), "head": list(HEAD_CHAIN)},
+                             **self._transport_info()}
         self.summary.seconds = self.stats.seconds
         if self.writers is not None:
             self.summary.write(self.inputs.paths.output / "summary.json")
@@ -823,6 +831,11 @@ class LiveRunner:
 
 def run_live(root: Path, cfg: LiveConfig = LiveConfig(), on_pose=None) -> tuple[RunSummary, LiveStats]:
     """Run session ``root`` live; returns the summary and the measured stats."""
-    runner = LiveRunner(root, cfg, on_pose)
+    if cfg.ray is not None:
+        from blobmocap.runtime.ray_runner import RayLiveRunner  # noqa: PLC0415
+
+        runner = RayLiveRunner(root, cfg, on_pose)
+    else:
+        runner = LiveRunner(root, cfg, on_pose)
     summary = runner.run()
     return summary, runner.stats
