@@ -53,7 +53,7 @@ def test_bench_pipeline_writes_the_figures(tmp_path, capsys):
 
 
 def test_bad_arguments_exit_2(capsys):
-    for bad in (["--runner", "ray"], ["--cameras", "0"], ["--source", "png"], ["--paced-seconds", "0"]):
+    for bad in (["--runner", "cluster"], ["--cameras", "0"], ["--source", "png"], ["--paced-seconds", "0"]):
         with pytest.raises(SystemExit) as exc:
             main(["bench", "pipeline", *bad])
         assert exc.value.code == 2
@@ -62,16 +62,19 @@ def test_bad_arguments_exit_2(capsys):
 
 def test_targets_verdicts():
     t = Target("unpaced_fps", ">=", 500.0, 4, "memory")
-    assert t.applies({"cameras": 4, "source": "memory"}) and not t.applies({"cameras": 4, "source": "mp4"})
+    assert t.applies({"cameras": 4, "source": "memory", "runner": "local"})
+    assert not t.applies({"cameras": 4, "source": "mp4", "runner": "local"})
+    assert not t.applies({"cameras": 4, "source": "memory", "runner": "ray"})
     assert t.verdict(600.0)["met"] and t.verdict(600.0)["off_by"] == 0.0
     v = t.verdict(400.0)
     assert not v["met"] and v["off_by"] == pytest.approx(0.2)
     lat = Target("latency_p95_ms", "<=", 10.0, 4)
-    assert lat.applies({"cameras": 4, "source": "mp4"}) and lat.verdict(8.0)["met"]
+    assert lat.applies({"cameras": 4, "source": "mp4", "runner": "local"}) and lat.verdict(8.0)["met"]
     assert not lat.verdict(None)["met"]
-    assert {(t.metric, t.cameras, t.source) for t in TARGETS} == {
-        ("unpaced_fps", 4, "memory"), ("unpaced_fps", 4, "mp4"), ("latency_p95_ms", 4, None),
-        ("unpaced_fps", 16, "memory")}
+    assert {(t.runner, t.metric, t.cameras, t.source) for t in TARGETS} == {
+        ("local", "unpaced_fps", 4, "memory"), ("local", "unpaced_fps", 4, "mp4"), ("local", "latency_p95_ms", 4, None),
+        ("local", "unpaced_fps", 16, "memory"),
+        ("ray", "latency_p95_ms", 4, None), ("ray", "unpaced_fps", 16, "memory")}
 
 
 def test_a_setting_that_fails_is_reported_not_fatal():
@@ -86,3 +89,24 @@ def test_a_setting_that_fails_is_reported_not_fatal():
     text = format_report(doc)
     assert "FAILED: ValueError: too many cameras" in text and "NOT met (no figure)" in text
     json.dumps(e, allow_nan=False)
+
+
+def test_bench_pipeline_runs_the_ray_runner_beside_the_local_one(tmp_path):
+    """--runner ray: a two-node cluster of this machine (in a process of its own, as a
+    user runs it), each setting measured by both runners in the same run."""
+    pytest.importorskip("ray", reason="ray[default] is in the test extras; pip install -e '.[test]'")
+    import subprocess
+    import sys
+
+    out = tmp_path / "pipeline.json"
+    proc = subprocess.run([sys.executable, "-m", "blobmocap.cli", "bench", "pipeline", "--runner", "ray",
+                           "--cameras", "2", "--seconds", "1", "--frame-sets", "40", "--paced-seconds", "1",
+                           "--no-peers", "--quiet", "--work", str(tmp_path / "work"), "--json", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(out.read_text())
+    assert [e["runner"] for e in doc["results"]] == ["local", "ray"] and doc["ray"]["nodes"] == 2
+    for e in doc["results"]:
+        assert "error" not in e, e.get("error")
+        assert e["unpaced_fps"] > 0 and e["paced"]["frame_sets"] > 0 and e["latency_ms"]["p95"] > 0
+    assert " ray " in proc.stdout

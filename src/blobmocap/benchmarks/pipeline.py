@@ -73,8 +73,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-#: --runner choices (the Ray issue adds "ray").
-RUNNERS = ("local",)
+#: --runner choices: "ray" runs the Ray runner on a two-node loopback cluster beside the local one.
+RUNNERS = ("local", "ray")
 SOURCES = ("memory", "mp4")
 DEFAULT_CAMERAS = (4,)
 DEFAULT_SOURCES = ("memory",)
@@ -97,14 +97,16 @@ class Target:
     value: float
     cameras: int
     source: str | None = None
+    runner: str = "local"
 
     def label(self) -> str:
         what = {"unpaced_fps": "unpaced frame-sets/s", "latency_p95_ms": "paced latency p95 ms"}[self.metric]
-        where = f"{self.cameras} cameras" + (f", {self.source}" if self.source else "")
+        where = f"{self.runner}, {self.cameras} cameras" + (f", {self.source}" if self.source else "")
         return f"{where}: {what} {self.op} {self.value:g}"
 
     def applies(self, entry: dict) -> bool:
-        return entry["cameras"] == self.cameras and self.source in (None, entry["source"])
+        return (entry["cameras"] == self.cameras and self.source in (None, entry["source"])
+                and entry["runner"] == self.runner)
 
     def verdict(self, value: float | None) -> dict:
         """``met`` and the shortfall (``off_by``: how far from the target, a fraction of it)."""
@@ -120,6 +122,9 @@ TARGETS = (
     Target("unpaced_fps", ">=", 150.0, 4, "mp4"),
     Target("latency_p95_ms", "<=", 10.0, 4),
     Target("unpaced_fps", ">=", 60.0, 16, "memory"),
+    # issue 15: the camera chains on a two-node cluster (here both nodes on this machine)
+    Target("latency_p95_ms", "<=", 20.0, 4, runner="ray"),
+    Target("unpaced_fps", ">=", 60.0, 16, "memory", runner="ray"),
 )
 
 
@@ -145,7 +150,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", type=_count, nargs="+", action="extend", metavar="N",
                    help="camera counts to measure, e.g. --cameras 4 8 16 (or the flag repeated; default: 4)")
     p.add_argument("--runner", choices=RUNNERS, default="local",
-                   help="which runner runs the stage graph: local = worker processes on this machine (default: local)")
+                   help="local = worker processes on this machine; ray = also the Ray runner on a two-node "
+                        "cluster of this machine (every node on 127.0.0.1, the cameras split between the nodes), "
+                        "measured beside the local runner (default: local)")
     p.add_argument("--source", choices=SOURCES, nargs="+", action="extend",
                    help="where the frames come from: memory (decoded before the clock starts) and/or mp4 "
                         "(decoded as they come); e.g. --source memory mp4 (default: memory)")
@@ -365,21 +372,25 @@ class _Merged:
                 for k, v in self.stage_ms.items() if v}
 
 
-def _live_config(source: str, *, paced: bool, loops: int, max_frames: int | None, workers: int | None):
+def _live_config(source: str, *, paced: bool, loops: int, max_frames: int | None, workers: int | None,
+                 ray: str | None = None):
     from blobmocap.runtime.live import LiveConfig  # noqa: PLC0415
 
     return LiveConfig(source="memory" if source == "memory" else "files", realtime=paced, lossless=not paced,
                       outputs=False, publish=None, status=False, smooth=True, loops=loops, max_frames=max_frames,
-                      workers=workers)
+                      workers=workers, ray=ray)
 
 
 def measure(root: Path, source: str, frame_sets: int, *, paced: bool, workers: int | None = None,
-            runner: str = "local") -> _Merged:
+            runner: str = "local", ray_address: str | None = None) -> _Merged:
     """``frame_sets`` frame-sets of session ``root`` through the live runner, unpaced
     (lossless) or paced at the session's rate: one looped run from memory, as many runs
-    of the files as it takes from mp4."""
+    of the files as it takes from mp4. ``runner="ray"``: the Ray runner on the cluster at
+    ``ray_address``."""
     if runner not in RUNNERS:
         raise ValueError(f"runner: expected one of {RUNNERS}, got {runner!r}")
+    if runner == "ray" and ray_address is None:
+        raise ValueError("runner 'ray' needs ray_address")
     from blobmocap.runtime.live import run_live  # noqa: PLC0415
 
     n = session_frames(root)
@@ -390,7 +401,8 @@ def measure(root: Path, source: str, frame_sets: int, *, paced: bool, workers: i
         runs = math.ceil(frame_sets / n)
         plan = [(1, None)] * (runs - 1) + [(1, frame_sets - (runs - 1) * n)]
     for loops, max_frames in plan:
-        cfg = _live_config(source, paced=paced, loops=loops, max_frames=max_frames, workers=workers)
+        cfg = _live_config(source, paced=paced, loops=loops, max_frames=max_frames, workers=workers,
+                           ray=ray_address if runner == "ray" else None)
         probe = CpuProbe()
         t0 = time.perf_counter()
         summary, stats = run_live(root, cfg, on_pose=probe)
@@ -409,21 +421,23 @@ def _ceilings(stages: dict, cameras: int, workers: int) -> dict:
     }
 
 
-def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
-    """The figures of one (cameras, source): unpaced, then paced."""
+def bench_entry(root: Path, cameras: int, source: str, args, runner: str = "local",
+                ray_address: str | None = None) -> dict:
+    """The figures of one (cameras, source, runner): unpaced, then paced."""
     workers = args.workers or min(cameras, os.cpu_count() or 1)
     workers = max(1, min(workers, cameras))
-    _log(args, f"{cameras} cameras, {source}: unpaced, {args.frame_sets} frame-sets ...")
-    un = measure(root, source, args.frame_sets, paced=False, workers=args.workers, runner=args.runner)
+    where = f"{cameras} cameras, {source}, {runner}"
+    _log(args, f"{where}: unpaced, {args.frame_sets} frame-sets ...")
+    un = measure(root, source, args.frame_sets, paced=False, workers=args.workers, runner=runner,
+                 ray_address=ray_address)
     fps = 30.0
     paced_frames = max(1, round(args.paced_seconds * fps))
-    _log(args, f"{cameras} cameras, {source}: {un.fps():.1f} frame-sets/s; paced at {fps:g} fps, "
-               f"{paced_frames} frames ...")
-    pa = measure(root, source, paced_frames, paced=True, workers=args.workers, runner=args.runner)
+    _log(args, f"{where}: {un.fps():.1f} frame-sets/s; paced at {fps:g} fps, {paced_frames} frames ...")
+    pa = measure(root, source, paced_frames, paced=True, workers=args.workers, runner=runner, ray_address=ray_address)
     un_stages, pa_stages = un.stage_medians(), pa.stage_medians()
     entry = {
         "cameras": int(cameras),
-        "runner": args.runner,
+        "runner": runner,
         "source": source,
         "unpaced_fps": round(un.fps(), 2),
         "latency_ms": pa.latency(),
@@ -459,10 +473,10 @@ def bench_entry(root: Path, cameras: int, source: str, args) -> dict:
     return entry
 
 
-def failed_entry(cameras: int, source: str, args, exc: BaseException) -> dict:
+def failed_entry(cameras: int, source: str, args, exc: BaseException, runner: str = "local") -> dict:
     """The entry of a setting the runner could not run: no figures, the error, and its
     targets NOT met."""
-    entry = {"cameras": int(cameras), "runner": args.runner, "source": source, "unpaced_fps": None,
+    entry = {"cameras": int(cameras), "runner": runner, "source": source, "unpaced_fps": None,
              "latency_ms": {"p50": None, "p95": None, "max": None}, "dropped": None,
              "error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
     entry["targets"] = [t.verdict(None) for t in TARGETS if t.applies(entry)]
@@ -549,15 +563,15 @@ def format_report(doc: dict) -> str:
     rows = [f"blobmocap bench pipeline: runner {doc['runner']}, {m['cpu_count']} CPUs"
             + (f" ({m['cpu_model']})" if m.get("cpu_model") else "")
             + f", load {m.get('loadavg_at_start', '?')} at start; synthetic 640x480, 30 fps walk", ""]
-    rows.append(f"{'cameras':>7} {'source':<7} {'workers':>7} {'unpaced fps':>11}   {'paced 30 fps: p50':>17} "
-                f"{'p95':>6} {'max ms':>7} {'dropped':>9} {'late views':>10}")
+    rows.append(f"{'cameras':>7} {'source':<7} {'runner':<6} {'workers':>7} {'unpaced fps':>11}   "
+                f"{'paced 30 fps: p50':>17} {'p95':>6} {'max ms':>7} {'dropped':>9} {'late views':>10}")
     ran = [e for e in doc["results"] if "error" not in e]
     for e in doc["results"]:
         if "error" in e:
-            rows.append(f"{e['cameras']:>7} {e['source']:<7} FAILED: {e['error']}")
+            rows.append(f"{e['cameras']:>7} {e['source']:<7} {e['runner']:<6} FAILED: {e['error']}")
             continue
         lat, pa = e["latency_ms"], e["paced"]
-        rows.append(f"{e['cameras']:>7} {e['source']:<7} {e['workers']:>7} {e['unpaced_fps']:>11.1f}   "
+        rows.append(f"{e['cameras']:>7} {e['source']:<7} {e['runner']:<6} {e['workers']:>7} {e['unpaced_fps']:>11.1f}   "
                     f"{_f(lat['p50'], 2):>17} {_f(lat['p95'], 2):>6} {_f(lat['max'], 2):>7} "
                     f"{str(e['dropped']) + '/' + str(pa['frame_sets'] + pa['dropped']):>9} {pa['late_views']:>10}")
     if ran:
@@ -566,7 +580,7 @@ def format_report(doc: dict) -> str:
         stages = []
         for e in ran:
             stages += [k for k in e["unpaced"]["stage_ms_median"] if k not in stages]
-        cols = [f"{e['cameras']}/{e['source']}" for e in ran]
+        cols = [f"{e['cameras']}/{e['source']}" + ("/ray" if e["runner"] == "ray" else "") for e in ran]
         rows.append(f"  {'stage':<22}" + "".join(f"{c:>12}" for c in cols))
         for k in stages:
             rows.append(f"  {k:<22}" + "".join(f"{_f(e['unpaced']['stage_ms_median'].get(k), 3):>12}"
@@ -604,6 +618,30 @@ def format_report(doc: dict) -> str:
     return "\n".join(rows)
 
 
+def _run_entries(args, cameras, sources, runners, work, results: list, roots: dict, cluster) -> None:
+    """Every (cameras, source, runner) entry into ``results``; the sessions into ``roots``."""
+    for n in cameras:
+        t0 = time.perf_counter()
+        _log(args, f"{n} cameras: session in {work} ...")
+        root, render_s = session_for(work, n, args.seconds, args.seed, quiet=args.quiet)
+        if render_s:
+            _log(args, f"{n} cameras: rendered in {render_s:.0f} s")
+        roots[n] = root
+        for source in sources:
+            for runner in runners:
+                try:
+                    entry = bench_entry(root, n, source, args, runner,
+                                        cluster.address if cluster is not None else None)
+                except Exception as exc:  # noqa: BLE001 - one failed setting is a figure too; the others go on
+                    if os.environ.get("BLOBMOCAP_STRICT") == "1":
+                        raise
+                    entry = failed_entry(n, source, args, exc, runner)
+                    _log(args, f"{n} cameras, {source}, {runner}: FAILED: {entry['error']}")
+                entry["render_s"] = round(render_s, 1)
+                results.append(entry)
+        _log(args, f"{n} cameras: done in {time.perf_counter() - t0:.0f} s")
+
+
 def run(args) -> int:
     """``blobmocap bench pipeline`` with parsed ``args`` (:func:`add_arguments`)."""
     cameras = list(dict.fromkeys(args.cameras or DEFAULT_CAMERAS))
@@ -616,24 +654,23 @@ def run(args) -> int:
                               "clip": CLIP_NAME, "image_size": [640, 480]},
                  "targets": [t.label() for t in TARGETS]}
     results, roots = [], {}
-    for n in cameras:
-        t0 = time.perf_counter()
-        _log(args, f"{n} cameras: session in {work} ...")
-        root, render_s = session_for(work, n, args.seconds, args.seed, quiet=args.quiet)
-        if render_s:
-            _log(args, f"{n} cameras: rendered in {render_s:.0f} s")
-        roots[n] = root
-        for source in sources:
-            try:
-                entry = bench_entry(root, n, source, args)
-            except Exception as exc:  # noqa: BLE001 - one failed setting is a figure too; the others go on
-                if os.environ.get("BLOBMOCAP_STRICT") == "1":
-                    raise
-                entry = failed_entry(n, source, args, exc)
-                _log(args, f"{n} cameras, {source}: FAILED: {entry['error']}")
-            entry["render_s"] = round(render_s, 1)
-            results.append(entry)
-        _log(args, f"{n} cameras: done in {time.perf_counter() - t0:.0f} s")
+    runners = ["local"] + (["ray"] if args.runner == "ray" else [])
+    cluster = None
+    if "ray" in runners:
+        from blobmocap.runtime.loopback_cluster import LoopbackCluster, loopback_env  # noqa: PLC0415
+
+        loopback_env()  # before ray is imported
+        names = [f"cam{i}" for i in range(max(cameras))]
+        _log(args, "starting a two-node Ray cluster on 127.0.0.1 (even cameras on the head, odd on the second node) ...")
+        # one CPU each: the two nodes share this machine's cores
+        cluster = LoopbackCluster(head_cameras=names[0::2], node_cameras=[names[1::2]],
+                                  cpus_per_node=max(1, (os.cpu_count() or 2) // 2))
+        doc["ray"] = {"nodes": 2, "address": cluster.address, "head_cameras": "even", "node_cameras": "odd"}
+    try:
+        _run_entries(args, cameras, sources, runners, work, results, roots, cluster)
+    finally:
+        if cluster is not None:
+            cluster.shutdown()
     doc["results"] = results
     if not args.no_peers:
         from blobmocap.benchmarks.peers import TARGET_FUSION_RATIO, TARGET_IK_RATIO  # noqa: PLC0415
