@@ -705,3 +705,58 @@ def test_a_single_untracked_point_is_labelled_by_its_side_of_the_torso(rig4):
     flags = []
     assert stage._single_side(right, near, facing, torso, flags, "feet", False) is False and flags == []
     assert stage._single_side(right, None, np.full(3, np.nan), torso, [], "feet", False) is False
+
+
+def test_a_facing_off_on_single_frames_does_not_hold_off_the_feet_flip(rig4):
+    """Feet 40 cm apart sideways and tracked the wrong way round (the randomised draw 3 of
+    bench/accuracy.py --randomise: CMU 131_02, whose feet cue turned its facing 50-80
+    degrees off on single frames). A frame whose facing is that far off bears neither
+    labelling out: it leaves the clear count where it is instead of starting it again, so
+    the feet still flip after flip_s worth of contradicting frames, and the frames
+    relabelled go back to the first of them; a frame that bears the labels out clearly
+    takes one off. Both paths (the kernel's decide and the numpy _standing_check)."""
+    from blobmocap.stages import _associate_kernels as ak
+
+    L, R = np.array([0.0, 0.20, 0.05]), np.array([0.0, -0.20, 0.05])  # facing +x: left = +y
+    good, off = np.array([1.0, 0.0, 0.0]), np.array([np.cos(1.4), np.sin(1.4), 0.0])  # 80 degrees off
+    n = round(AssociateConfig().flip_s * 30)
+
+    def run(facings) -> tuple[list[tuple[int, int]], list[int]]:
+        """Feet labelled swapped (R as the left one) on every frame: the numpy path's flips
+        with their relabels, and the kernel's flip frames."""
+        cfg = AssociateConfig(kernel="numpy")
+        stage = Associate().open(list(rig4), config=cfg)
+        state = np.zeros(2, np.int64)
+        pts = np.array([R, L])
+        ref, fast = [], []
+        for f, facing in enumerate(facings):
+            stage._frame, stage._relabel = f, []
+            if stage._standing_check([R, L], facing, "feet", [], False):
+                ref.append((f, stage._relabel[0][1]))
+            swap, flag = ak.decide(pts, 2, pts, True, facing, state, 0.35, 0.06, 0.06, 0.15, cfg.flip_lateral_m,
+                                   stage.flip_frames, cfg.drift_lateral_m, stage.drift_frames,
+                                   np.cos(cfg.flip_facing_tol_rad), np.sin(cfg.flip_facing_tol_rad))
+            if flag == ak.FLAG_FLIP:
+                fast.append(f)
+        return ref, fast
+
+    # an outlier facing every 4th frame: n contradicting frames are reached later, and the
+    # relabel covers every frame since the first
+    facings = [off if f % 4 == 3 else good for f in range(40)]
+    contradicting = [f for f, fc in enumerate(facings) if fc is good]
+    fired = contradicting[n - 1]
+    ref, fast = run(facings)
+    assert fast[0] == fired and ref[0] == (fired, fired)
+    # the labels borne out clearly on every other frame (the feet truly swap back and
+    # forth): no flip
+    def flips_alternating():
+        cfg = AssociateConfig(kernel="numpy")
+        stage = Associate().open(list(rig4), config=cfg)
+        out = []
+        for f in range(40):
+            stage._frame, stage._relabel = f, []
+            pair = [R, L] if f % 2 else [L, R]
+            if stage._standing_check(pair, good, "feet", [], False):
+                out.append(f)
+        return out
+    assert flips_alternating() == []

@@ -421,14 +421,22 @@ def decide(points, nfound, pred, feet, facing, state, track_gate, ambiguous, sid
                 side_p = dx * (l0 * flip_cos - l1 * flip_sin) + dy * (l0 * flip_sin + l1 * flip_cos)
                 side_m = dx * (l0 * flip_cos + l1 * flip_sin) + dy * (l1 * flip_cos - l0 * flip_sin)
                 worst = side
+                best = side
                 if side_p > worst:
                     worst = side_p
                 if side_m > worst:
                     worst = side_m
+                if side_p < best:
+                    best = side_p
+                if side_m < best:
+                    best = side_m
+                # a score, as the hands' check: a frame that bears the labels out as
+                # clearly takes one off, one that says neither (a facing estimate off by
+                # more than the tolerance on one frame) leaves it
                 if worst < -flip_lateral:
                     state[0] += 1
-                else:
-                    state[0] = 0
+                elif best > flip_lateral and state[0] > 0:
+                    state[0] -= 1
                 if side < -drift_lateral:
                     state[1] += 1
                 elif side > drift_lateral and state[1] > 0:

@@ -754,9 +754,13 @@ class Associate:
         c, s = math.cos(self.cfg.flip_facing_tol_rad), math.sin(self.cfg.flip_facing_tol_rad)
         side_p = dx * (l0 * c - l1 * s) + dy * (l0 * s + l1 * c)
         side_m = dx * (l0 * c + l1 * s) + dy * (l1 * c - l0 * s)
-        worst = max(side, side_p, side_m)
+        worst, best = max(side, side_p, side_m), min(side, side_p, side_m)
         before = self._disagree.copy()
-        self._disagree[0] = self._disagree[0] + 1 if worst < -self.cfg.flip_lateral_m * self.scale else 0
+        clear = self.cfg.flip_lateral_m * self.scale
+        if worst < -clear:
+            self._disagree[0] += 1
+        elif best > clear and self._disagree[0] > 0:
+            self._disagree[0] -= 1
         drift = self.cfg.drift_lateral_m * self.scale
         if side < -drift:
             self._disagree[1] += 1
@@ -777,10 +781,11 @@ class Associate:
         start of the count that fired (of both, the earlier)."""
         frame = self._frame
         if flipped:
+            # every count still running says the labels were swapped since it began
             starts = [
                 frame if before[k] == 0 else self._since[key]
                 for k, key, limit in ((0, "clear", self.flip_frames), (1, "drift", self.drift_frames))
-                if before[k] + 1 >= limit
+                if before[k] > 0 or before[k] + 1 >= limit
             ]
             self._relabel.append(("feet", frame - min(starts, default=frame)))
             return
