@@ -187,6 +187,12 @@ def load_trunk_axes(path: Path, frames: np.ndarray) -> np.ndarray | None:
 def load_session(root: Path, args) -> Session:
     info = read_session_info(root)
     height = info.height_m if info.height_m is not None else 1.70
+    # the stature the runner used (measured from the head blob where session.toml has none)
+    try:
+        summary = json.loads((root / "output" / "summary.json").read_text(encoding="utf-8"))
+        height = float(summary["subject"]["stature_m"])
+    except (OSError, KeyError, TypeError, ValueError):
+        pass
     source = _source(root)
     f_t, truth, _, _ = _points(root / "truth" / "joints3d.csv", JOINTS)
     out = root / "output"
