@@ -158,6 +158,12 @@ class _PacedSource(Source):
     def _release_us(self, f: int) -> int:
         return self.t0_us + time_us(f, self.fps)
 
+    def next_due_us(self) -> int | None:
+        """When the next frame is released (paced sources), else None (read now)."""
+        if not self.realtime or self._loaders is None:
+            return None
+        return self._release_us(self._next)
+
     def read(self) -> SourceFrame | None:
         if self._loaders is None:
             return None

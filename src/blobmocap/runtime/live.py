@@ -269,7 +269,7 @@ def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings,
     try:
         active = list(plan.cameras)
         while active and not shared.stop.is_set():
-            for c in list(active):
+            for c in due_cameras(sources, active):
                 got = sources[c].read()
                 if got is None:
                     active.remove(c)
@@ -306,6 +306,20 @@ def _worker(plan: _WorkerPlan, inputs, cfg: LiveConfig, settings: GraphSettings,
             s.close()
         for n in nodes.values():
             n.close()
+
+
+def due_cameras(sources: dict, active: list) -> list:
+    """The cameras to read now, in ``active``'s order: those of paced sources whose next
+    frame is released within half a frame period of the earliest one (a camera already a
+    frame ahead of the others waits its turn, so one loop over the cameras reads one
+    frame-set and the cameras stay in phase); every camera when none is paced."""
+    due = {c: getattr(sources[c], "next_due_us", lambda: None)() for c in active}
+    paced = [t for t in due.values() if t is not None]
+    if not paced:
+        return list(active)
+    first = min(paced)
+    half = min(0.5e6 / sources[c].fps for c in active if due[c] is not None)
+    return [c for c in active if due[c] is None or due[c] <= first + half]
 
 
 def _warm_up(inputs, cameras, settings: GraphSettings) -> None:

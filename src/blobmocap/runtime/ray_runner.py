@@ -56,7 +56,7 @@ import numpy as np
 
 from blobmocap.io.sources import monotonic_us
 from blobmocap.runtime.graph import open_camera_chain
-from blobmocap.runtime.live import LiveConfig, LiveRunner, _make_source, _warm_up
+from blobmocap.runtime.live import LiveConfig, LiveRunner, _make_source, _warm_up, due_cameras
 from blobmocap.types import ViewFrame
 
 #: the custom resource that binds camera NAME to the node declaring it
@@ -104,7 +104,8 @@ class CameraChains:
         self.inputs, self.cfg, self.cameras = inputs, cfg, tuple(cameras)
         self.nodes = {c: open_camera_chain(inputs.rig, c, inputs.lut, inputs.backgrounds, settings) for c in cameras}
         _warm_up(inputs, self.cameras, settings)
-        self.sources: dict = {}
+        # made now (a memory source decodes its video here), opened at go()
+        self.sources = {c: _make_source(inputs, cfg, c, 0) for c in self.cameras}
         self.active: list[int] = []
         self.latest: dict = {}  # camera -> (frame, image) of its newest frame, for thumbnails
         self.warned: set[str] = set()
@@ -122,11 +123,13 @@ class CameraChains:
     def go(self, t0_us: int, start_frames: dict) -> None:
         """Open the sources; a paced file's frame 0 is at ``t0_us`` (this node's clock)."""
         for c in self.cameras:
-            src = _make_source(self.inputs, self.cfg, c, int(start_frames.get(c, 0)))
+            if start_frames.get(c, 0):  # resuming: a source that starts there
+                self.sources[c].close()
+                self.sources[c] = _make_source(self.inputs, self.cfg, c, int(start_frames[c]))
+            src = self.sources[c]
             if hasattr(src, "t0_us"):
                 src.t0_us = t0_us
             src.open()
-            self.sources[c] = src
         self.active = list(self.cameras)
 
     def step(self, priors: dict, thumbnails: bool = False) -> list:
@@ -134,7 +137,7 @@ class CameraChains:
         or None). Returns the local worker's messages: ("view", ...) per camera,
         ("end", c, reason), ("warn", text), and ("thumb", c, frame, jpeg) when asked."""
         out: list = []
-        for c in list(self.active):
+        for c in due_cameras(self.sources, self.active):
             src = self.sources[c]
             got = src.read()
             if got is None:
