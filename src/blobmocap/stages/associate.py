@@ -29,7 +29,10 @@ candidates: sock regions); the labels are decided once, in 3-D:
    check swaps the feet (both on the floor) when their labels contradict the facing clearly
    (``flip_lateral_m``, and still with the facing turned ``flip_facing_tol_rad`` either
    way: on CMU 131_01 at ``--seed 2`` a facing 60° off made wide-apart feet look crossed)
-   on every frame for ``flip_s`` seconds, or slightly but lastingly:
+   for ``flip_s`` seconds' worth of frames (a score: a frame that bears the labels out as
+   clearly takes one off, one that says neither, a facing estimate off on that frame,
+   leaves it; restarting it there had let CMU 131_02's feet stay swapped for 44 frames of
+   the randomised draw 3), or slightly but lastingly:
    a score counts up on every frame with the left foot ``drift_lateral_m`` on the right
    and down on every frame with it that far on the left, and swaps at ``drift_s`` seconds'
    worth of frames.
@@ -67,6 +70,25 @@ from blobmocap.types import Blobs2D, Blobs3D
 LH, RH, LF, RF = (BLOB_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
 #: Reach of each pair from the torso blob (m, 1.70 m subject), and (cuff index L, R).
 _PAIRS = {"hands": (LH, RH, 1.05, (0, 1)), "feet": (LF, RF, 1.25, (2, 3))}
+
+
+def body_reach(dims) -> dict[str, float]:
+    """Each pair's reach gate (m) for a subject of dimensions ``dims`` (a BodyDims):
+    ``_PAIRS``' 1.70 m reach scaled by the chain torso blob → shoulder/hip → hand/foot end
+    of ``dims`` over that of the 1.70 m prior (the torso blob at half the neck's height),
+    so that measured arms and legs, not only the stature, set it."""
+    from blobmocap.body.model import BodyDims  # noqa: PLC0415
+
+    def chains(d) -> tuple[float, float]:
+        arm = math.hypot(d.shoulder_half_width, d.shoulder_height - 0.5 * d.neck_height) + d.upper_arm + d.forearm + d.hand
+        leg = math.hypot(d.hip_half_width, 0.5 * d.neck_height) + d.thigh + d.shank + d.foot
+        return arm, leg
+
+    arm, leg = chains(dims)
+    arm0, leg0 = chains(BodyDims.from_height(1.70, ratios="mocap"))
+    return {"hands": _PAIRS["hands"][2] * arm / arm0, "feet": _PAIRS["feet"][2] * leg / leg0}
+
+
 #: Per pair: its (left, right) blob rows and (left, right) cuff rows (what a relabel of the
 #: pair exchanges, Associated.relabel).
 PAIR_ROWS = {name: ((a, b), cuffs) for name, (a, b, _, cuffs) in _PAIRS.items()}
@@ -88,8 +110,8 @@ class AssociateConfig:
     support_px: float = 10.0  # a candidate within this of a projection supports it (px)
     min_sep_m: float = 0.08  # two hands (feet) are at least this far apart
     track_gate_m: float = 0.35  # a point farther than this from a prediction is not it
-    #: s, how long the feet's labels must contradict the facing clearly, on every frame,
-    #: before they swap (15 frames at 30 fps)
+    #: s, how many frames' worth the feet's labels must contradict the facing clearly,
+    #: net of the frames that bear them out as clearly, before they swap (15 at 30 fps)
     flip_s: float = 0.5
     flip_lateral_m: float = 0.10  # the left foot this far on the right contradicts the facing
     #: ... with the facing turned by this either way too (rad): a facing estimate that far
@@ -182,10 +204,11 @@ class Associate:
     ``drift_frames``, ``hand_flip_frames``: the nearest whole number, at least 1)."""
 
     def open(self, rig: Rig | Sequence[Camera], height_m: float = 1.70, config: AssociateConfig = AssociateConfig(), *,
-             fps: float = 30.0) -> "Associate":
+             fps: float = 30.0, reach_m: dict[str, float] | None = None) -> "Associate":
         """rig: the calibrated views (a Rig, or a sequence of Camera, made into one);
         height_m: the subject's stature (the metre settings are for 1.70 m); fps: the
-        session's frame rate."""
+        session's frame rate; reach_m: {"hands", "feet"} reach gates (m) from the measured
+        body (:func:`body_reach`), or None: the 1.70 m ones scaled by the stature."""
         if config.kernel not in ("numba", "numpy"):
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         fps = session_fps(fps, "Associate.open")
@@ -211,6 +234,8 @@ class Associate:
             except ImportError:  # as Track2D: the numpy path
                 self._ak = None
         self.scale = height_m / 1.70
+        self.reach = ({name: reach * self.scale for name, (_, _, reach, _) in _PAIRS.items()} if reach_m is None
+                      else {name: float(reach_m[name]) for name in _PAIRS})
         # the standing check's counts: frames in a row of a clear contradiction, and the
         # score of slight ones (AssociateConfig.drift_*)
         self._disagree = np.zeros(2, dtype=np.int64)
@@ -306,9 +331,9 @@ class Associate:
         torso_ok = bool(np.all(np.isfinite(torso)))
         rays = self._rays(views)
         points: dict[str, list] = {}
-        for name, (a, b, reach, (ca, cb)) in _PAIRS.items():
+        for name, (a, b, _, (ca, cb)) in _PAIRS.items():
             r = rays[name]
-            found = self._find(r, torso if torso_ok else None, reach * self.scale, None if pred is None else pred[[a, b]],
+            found = self._find(r, torso if torso_ok else None, self.reach[name], None if pred is None else pred[[a, b]],
                                exclusive=name == "hands")  # hands: two points of their own (see _shared_pair)
             points[name] = found
             for slot, (X, support) in enumerate(found):
@@ -369,13 +394,13 @@ class Associate:
         points4 = np.full((4, 3), np.nan)
         torso_k = np.ascontiguousarray(torso, dtype=np.float64) if np.all(np.isfinite(torso)) else _NAN3
         found = {}
-        for name, (a, b, reach, _) in _PAIRS.items():
+        for name, (a, b, _, _) in _PAIRS.items():
             uv, cuff_uv, count, cuff_count, n = cands = self._padded(views, name)
             view, o, d, cuff_d = ak.candidate_rays(uv, cuff_uv, n, self._Ks, self._dists, self._Rs, self._centers,
                                                    _UNDISTORT_CRITERIA[1], _UNDISTORT_CRITERIA[2])
             pts, sup, nf = _NAN23, np.full((2, C), -1, np.int64), 0
             X = ak.ray_hypotheses(view, o, d, float(cfg.pair_m), _NO_PRED if pred is None else pred[[a, b]], torso_k,
-                                 float(reach * self.scale))
+                                 float(self.reach[name]))
             if len(X) and np.count_nonzero(n) >= 2:
                 P = ak.project_hypotheses(X, self._Rs, self._ts, self._Ks, self._dists)
                 # each candidate's row in the flat rays: view by view
@@ -778,7 +803,8 @@ class Associate:
     def _note_feet(self, before: np.ndarray, after: np.ndarray, flipped: bool) -> None:
         """Both paths, after the standing check: note the frame each count started on
         (0 → 1), and on a flip the frames it covered (Associated.relabel): back to the
-        start of the count that fired (of both, the earlier)."""
+        start of every count still running (each says the labels were swapped since it
+        began; of them, the earliest)."""
         frame = self._frame
         if flipped:
             # every count still running says the labels were swapped since it began
