@@ -199,13 +199,74 @@ def _report_process(session: Path, summary) -> None:
     rate = summary.frames / summary.seconds if summary.seconds > 0 else float("nan")
     print(f"processed {summary.frames} frames x {len(summary.cameras)} cameras in {summary.seconds:.1f} s "
           f"({rate:.1f} frame-sets/s, decode included); wrote {Path(session) / 'output'}/")
-    if summary.subject:
-        d = summary.subject["dims_m"]
-        print(f"subject (the BVH's skeleton): shoulders {200 * d['shoulder_half_width']:.1f} cm apart "
-              f"(from the {summary.subject['shoulders_from']}), upper arm {100 * d['upper_arm']:.1f}, "
-              f"forearm {100 * d['forearm']:.1f}, thigh {100 * d['thigh']:.1f}, shank {100 * d['shank']:.1f} cm")
+    if summary.subject.get("dims_m"):
+        print(_subject_line(summary.subject))
     if summary.warnings:
         print(f"{len(summary.warnings)} warning(s); see output/summary.json")
+
+
+# -- subject -----------------------------------------------------------------------
+def _add_subject(sub) -> None:
+    p = sub.add_parser(
+        "subject",
+        help="measure the subject from a T- or A-pose at the session's start; write SESSION/subject.toml",
+        description="Perceive the session's first seconds, find a calibration pose there (arms out to the sides, "
+        "level or 30-60 degrees down, held still for 1 s) and measure from it the stature, the arms (the span) and "
+        "the legs (head to ankles); without one, the stature alone. Writes SESSION/subject.toml (metres, each value "
+        "with its spread and what it was measured from), which process and live then use instead of the prior.",
+    )
+    p.add_argument("session", type=Path, help="session folder")
+    p.add_argument("--seconds", type=_positive_float, default=10.0,
+                   help="how much of the session's start to look at, s (default: 10)")
+    p.set_defaults(run=_run_subject)
+
+
+def _run_subject(args) -> int:
+    from blobmocap.runtime.subject import subject_session  # noqa: PLC0415
+
+    if (args.session / "calibration.toml").exists():
+        _writable_dir(args.session)
+    r = subject_session(args.session, args.seconds)
+    for w in r.warnings:
+        print(f"blobmocap: warning: {w}", file=sys.stderr)
+    pose = r.pose
+    where = (f"{pose['kind']}-pose {pose['start_s']:.2f}-{pose['stop_s']:.2f} s" if pose["kind"] != "none"
+             else f"no calibration pose in the first {r.frames} frames")
+    print(f"subject: {where}")
+    print(f"{'quantity':<16} {'m':>7} {'± cm':>6}  from")
+    for k, m in r.measured.items():
+        print(f"{k:<16} {m.value:7.3f} {100 * m.spread:6.2f}  {m.source}")
+    print(f"wrote {r.path}")
+    return 0
+
+
+#: _subject_line's quantities: (summary.json subject.measured name, label), cm.
+_SUBJECT_SHOWN = (("upper_arm", "upper arm"), ("forearm", "forearm"), ("thigh", "thigh"), ("shank", "shank"),
+                  ("shoulder_half_width", "shoulder half"), ("shoulder_height", "shoulder height"))
+
+
+def _subject_line(subject: dict) -> str:
+    """One line: the stature and where it came from, then each link the IK used in cm,
+    ± its spread where measured (the jackknife standard error), else "(prior)"; what came
+    from subject.toml is marked *."""
+    measured, d = subject.get("measured", {}), subject["dims_m"]
+    st = subject.get("stature_m")
+    sd = subject.get("stature_spread_m")
+    head = f"subject: stature {st:.3f} m" if st is not None else "subject:"
+    if sd is not None and subject.get("stature_from") in ("subject.toml", "head blob"):
+        head += f" ± {100 * sd:.1f} cm"
+    head += f" ({subject.get('stature_from', 'given')})"
+    cells = []
+    for name, label in _SUBJECT_SHOWN:
+        m = measured.get(name)
+        if m is None:
+            cells.append(f"{label} {100 * d[name]:.1f} (prior)")
+            continue
+        mark = "*" if str(m.get("from", "")).startswith("subject.toml") else ""
+        spread = "" if m.get("spread") is None else f" ± {100 * m['spread']:.1f}"
+        cells.append(f"{label} {100 * m['value']:.1f}{spread}{mark}")
+    line = head + "; " + ", ".join(cells) + " cm"
+    return line + ("; * from subject.toml" if "*" in line else "")
 
 
 # -- demo --------------------------------------------------------------------------
@@ -407,6 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_synth(sub)
     _add_learn_colors(sub)
     _add_process(sub)
+    _add_subject(sub)
     _add_live(sub)
     _add_render(sub)
     _add_demo(sub)

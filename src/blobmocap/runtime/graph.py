@@ -61,6 +61,9 @@ class GraphSettings:
     smooth: bool = False
     #: the virtual space's ball (stages/scene.py) after the pose; on in live runs
     scene: bool = False
+    #: PoseConfig settings over PoseConfig.for_images's, as (name, value) pairs: what
+    #: SESSION/subject.toml fixes (runtime/subject.py, ``subject_for_run``)
+    pose: tuple = ()
 
 
 # --------------------------------------------------------------------------- camera side
@@ -109,14 +112,15 @@ class AssociateNode:
     in 3-D (stages/associate.py), then skin at the head that is not a hand dropped
     (``associate.clear_of_head``)."""
 
-    def open(self, rig, height_m: float, settings: GraphSettings) -> "AssociateNode":
-        from blobmocap.stages.associate import Associate, AssociateConfig  # noqa: PLC0415
+    def open(self, rig, height_m: float, settings: GraphSettings, dims=None) -> "AssociateNode":
+        """dims: the subject's BodyDims, for the reach gates (None: the stature's)."""
+        from blobmocap.stages.associate import Associate, AssociateConfig, body_reach  # noqa: PLC0415
         from blobmocap.stages.fuse3d import Fuse3D, Fuse3DConfig  # noqa: PLC0415
 
         self.height_m = height_m
         self.fuse_labels = Fuse3D().open(rig, Fuse3DConfig(kernel=settings.kernel))
         self.associate = Associate().open(rig, height_m=height_m, config=AssociateConfig(kernel=settings.kernel),
-                                         fps=settings.fps)
+                                         fps=settings.fps, reach_m=None if dims is None else body_reach(dims))
         self.fps = settings.fps
         return self
 
@@ -233,7 +237,7 @@ class PoseNode:
 
         # blobs and cuffs measured in images: the shirt centroid, cuffs up the limbs, the
         # subject's proportions measured from the session (see PoseConfig.for_images)
-        self.stage = PoseStage().open(dims, PoseConfig.for_images(), fps=settings.fps)
+        self.stage = PoseStage().open(dims, PoseConfig.for_images(**dict(settings.pose)), fps=settings.fps)
         self.use_cuffs = settings.use_cuffs
         return self
 
@@ -294,7 +298,7 @@ class Head:
     def open(self, rig, dims, height_m: float, settings: GraphSettings) -> "Head":
         self.rig = rig
         self.settings = settings
-        self.associate = AssociateNode().open(rig, height_m, settings)
+        self.associate = AssociateNode().open(rig, height_m, settings, dims)
         self.fuse = FuseNode().open(rig, settings)
         self.predict = PredictNode().open(rig)
         self.rules = BlobRulesNode().open(height_m, settings)

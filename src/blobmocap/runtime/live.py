@@ -354,7 +354,6 @@ class LiveRunner:
 
     # -- set-up -----------------------------------------------------------------------
     def _open(self) -> None:
-        from blobmocap.body.model import BodyDims  # noqa: PLC0415
         from blobmocap.io.inputs import load_inputs  # noqa: PLC0415
 
         cfg = self.cfg
@@ -376,8 +375,8 @@ class LiveRunner:
         self.last_frame = {c: -1 for c in self.cams}  # the last frame each camera sent
         self.active = set(self.cams)
         self.connected = {c: True for c in self.cams}
-        dims = BodyDims.from_height(self.inputs.height_m, ratios="mocap")
-        self.head = Head().open(rig, dims, self.inputs.height_m, self.settings)
+        height, dims = self._subject()
+        self.head = Head().open(rig, dims, height, self.settings)
         if self.head.scene is not None and cfg.ball_at is not None:
             self.head.scene.scene.reset(np.asarray(cfg.ball_at, dtype=float))
         if self.head.scene is not None and cfg.kick is not None:
@@ -411,6 +410,26 @@ class LiveRunner:
             from blobmocap.io.vmc import VmcSender  # noqa: PLC0415
 
             self.vmc = VmcSender(cfg.vmc[0], cfg.vmc[1], self.head.pose.stage.dims)
+
+    def _subject(self) -> tuple:
+        """The stature and BodyDims the head opens with: session.toml's height or else
+        SESSION/subject.toml's (``blobmocap subject``), whose lengths replace the prior's
+        (and fix the pose stage's arms: self.settings.pose); summary.json says which."""
+        import dataclasses  # noqa: PLC0415
+
+        from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
+        from blobmocap.runtime.subject import subject_for_run  # noqa: PLC0415
+
+        doc = read_subject(self.inputs.paths.root)
+        height, source = self.inputs.height_m, "session.toml" if self.inputs.info.height_m is not None else "default"
+        if source == "default" and doc and "stature_m" in doc:
+            height, source = doc["stature_m"]["value"], "subject.toml"
+        dims, overrides, used = subject_for_run(height, doc)
+        self.settings = dataclasses.replace(self.settings, pose=overrides)
+        self.summary.subject.update({"stature_m": round(float(height), 4), "stature_from": source})
+        if used:
+            self.summary.subject["from_subject_toml"] = {k: v["value"] for k, v in used.items()}
+        return height, dims
 
     # -- the transport between the camera chains and the head ------------------------
     # (the local one: worker processes and shared memory; runtime/ray_live.py overrides

@@ -106,15 +106,22 @@ def _head_heights(inputs, n_frames: int, settings: GraphSettings) -> np.ndarray:
     return z
 
 
-def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: RunSummary) -> float:
-    """The stature the run uses: session.toml's, or else measured from the head blob
-    (body/stature.py) over the first STATURE_PASS_S seconds. The measurement costs a
-    perception pass over those frames (~3 s of processing at the offline rate)."""
+def _subject_height(inputs, n_frames: int, settings: GraphSettings, summary: RunSummary,
+                    subject: dict | None = None) -> float:
+    """The stature the run uses: session.toml's, or subject.toml's (``subject``, measured by
+    ``blobmocap subject``), or else measured from the head blob (body/stature.py) over the
+    first STATURE_PASS_S seconds. The measurement costs a perception pass over those
+    frames (~3 s of processing at the offline rate)."""
     from blobmocap.body.stature import estimate_stature  # noqa: PLC0415
 
     if inputs.info.height_m is not None:
         summary.subject.update({"stature_m": round(float(inputs.height_m), 4), "stature_from": "session.toml"})
         return inputs.height_m
+    if subject and "stature_m" in subject:
+        st = subject["stature_m"]
+        summary.subject.update({"stature_m": round(st["value"], 4), "stature_from": "subject.toml",
+                                "stature_spread_m": round(st["spread"], 4)})
+        return st["value"]
     toml = inputs.paths.root / "session.toml"
     n = min(n_frames, max(1, round(STATURE_PASS_S * settings.fps)))
     est = estimate_stature(_head_heights(inputs, n, settings)) if n_frames > 0 else None
@@ -160,16 +167,36 @@ def measured_subject(est) -> dict:
     return out
 
 
+def file_measured(used: dict, est) -> dict:
+    """summary.json's ``subject.measured`` entries for what subject.toml gave (``used``,
+    from runtime/subject.py's ``subject_for_run``): value, spread and ``from``
+    "subject.toml: ..."; with its half span, the arms as the span less the breadth."""
+    from blobmocap.io.subject_file import USED  # noqa: PLC0415
+
+    out = {}
+    for key, entry in used.items():
+        name = USED.get(key, key)
+        value = getattr(est.dims, name) if name in USED.values() else entry["value"]
+        out[name] = {"value": round(float(value), 4), "spread": round(entry["spread"], 4),
+                     "from": f"subject.toml: {entry['from']}"}
+    if "half_span_m" in used:
+        for name in ("upper_arm", "forearm"):
+            out[name] = {"value": round(float(getattr(est.dims, name)), 4), "spread": round(used["half_span_m"]["spread"], 4),
+                         "from": "subject.toml's half span less the shoulders' half breadth"}
+    return out
+
+
 def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
     """Run the method on every frame of session ``root``; write ``root/output/``."""
     from tqdm import tqdm  # noqa: PLC0415
 
-    from blobmocap.body.model import BodyDims  # noqa: PLC0415
     from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+    from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
     from blobmocap.io.outputs import PerceptionWriter, PoseWriter  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
     from blobmocap.stages.trunk_axis import trunk_axis  # noqa: PLC0415
+    from blobmocap.runtime.subject import subject_for_run  # noqa: PLC0415
 
     t_start = time.perf_counter()
     summary = RunSummary()
@@ -181,8 +208,10 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     fps = info.fps
     settings = GraphSettings(fps=fps, internal_width=cfg.internal_width, kernel=cfg.kernel, use_cuffs=cfg.use_cuffs,
                              smooth=cfg.smooth)
-    height = _subject_height(inputs, n_frames, settings, summary)
-    dims = BodyDims.from_height(height, ratios="mocap")
+    subject = read_subject(root)  # SESSION/subject.toml (blobmocap subject); a bad one fails here
+    height = _subject_height(inputs, n_frames, settings, summary, subject)
+    dims, overrides, from_file = subject_for_run(height, subject)
+    settings = dataclasses.replace(settings, pose=overrides)
     graph = StageGraph().open(rig, lut, inputs.backgrounds, dims, height, settings)
 
     out = paths.output
@@ -254,9 +283,12 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 trunk_axes=np.stack(kept_axes),
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
+            measured = measured_subject(est)
+            if dict(overrides).get("fit_reach") is False:
+                measured.pop("shoulder_height", None)  # the reach fit, off: the prior's
             summary.subject |= {"dims_m": {k: round(v, 4) for k, v in dataclasses.asdict(est.dims).items()},
                                "shoulders_from": shoulders, "frames": est.frames,
-                               "measured": measured_subject(est)}
+                               "measured": measured | file_measured(from_file, est)}
         # Pass 2: the IK on every frame, and the exports. The BVH's skeleton is the one the
         # IK fits with (the session's measured proportions, not the height's prior), so
         # that a BVH reader puts the joints where joints3d.csv has them.

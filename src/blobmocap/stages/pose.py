@@ -284,6 +284,10 @@ class PoseConfig:
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
     fit_legs: bool = False
+    #: m or None: the shoulders' half breadth + upper arm + forearm, measured in a T-pose
+    #: (SESSION/subject.toml's half_span_m); the arm is then this less the breadth (the
+    #: slices' or the dims'), split in the dims' ratio, instead of the reach fit's
+    arm_half_span_m: float | None = None
     fit_sigma_m: float = 0.04
     arm_reach_flexion_rad: float = 0.0
     estimate_every_s: float = 0.5
@@ -1316,6 +1320,10 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
             shoulder_half_width=min(max(float(c[1]), 0.3 * d.shoulder_half_width), 2.0 * d.shoulder_half_width),
             shoulder_height=min(max(float(c[2]), 0.5 * d.neck_height), 1.3 * d.neck_height),
         )
+    if config.arm_half_span_m is not None:
+        # a T-pose's span is breadth + arm: what the measured breadth leaves is the arm
+        k = min(max((config.arm_half_span_m - dims.shoulder_half_width) / (d.upper_arm + d.forearm), 0.7), 1.3)
+        dims = dataclasses.replace(dims, upper_arm=d.upper_arm * k, forearm=d.forearm * k)
     legs = reach[reach[:, 0] >= 2]
     if config.fit_legs and len(legs) >= 2 * _MIN_SAMPLES:
         pts = legs[:, 1:].copy()
