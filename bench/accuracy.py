@@ -561,6 +561,7 @@ def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[di
     rec["reused_render"] = reused
     rec, arrays = measure_session(session, rec)
     if arrays is not None:
+        rec["subject_errors"] = subject_errors(session)  # each measured length against the draw's truth
         arrays = (arrays, hand_pose_classes(session, arrays["truth_b"], draw.subject.stature_m))
         rec["hand_poses"] = hand_pose_figures([arrays])
     return rec, arrays
@@ -569,6 +570,32 @@ def run_draw(k: int, spec: str, path: Path | None, args, work: Path) -> tuple[di
 #: The hand situations reported separately (studio.hand_poses.truth_hand_classes).
 HAND_CLASSES = {"at_face": "a hand at the face", "together": "hands together",
                 "occluded": "one hand before the other (some camera)", "none": "none of these"}
+
+
+def subject_errors(session: Path) -> dict:
+    """bench/subject_errors.py's ``session_errors``: {quantity: {true, measured, error}} m;
+    {} when the session cannot be compared (recorded, the benchmark goes on)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    try:
+        from subject_errors import session_errors  # noqa: PLC0415
+
+        return session_errors(session)
+    except (OSError, ValueError, KeyError, json.JSONDecodeError):
+        return {}
+    finally:
+        sys.path.pop(0)
+
+
+def subject_error_table(records: list[dict]) -> str:
+    """Per draw each measured quantity's error (measured - true, cm) and the median of the
+    absolute errors over the draws."""
+    rows_in = [(r["draw"], r.get("subject_errors") or {}) for r in records if r["status"] == "ok"]
+    names = [k for k in ("stature", "thigh", "shank", "upper_arm", "forearm", "neck_height", "shoulder_half_width",
+                         "shoulder_height", "hip_half_width", "head_to_pelvis", "torso_below_neck")
+             if any(k in e for _, e in rows_in)]
+    rows = [[str(d), *(f"{100 * e[k]['error']:+.1f}" if k in e else "-" for k in names)] for d, e in rows_in]
+    med = [f"{100 * float(np.median([abs(e[k]['error']) for _, e in rows_in if k in e])):.1f}" for k in names]
+    return table(["draw", *names], rows + [["median abs", *med]])
 
 
 def hand_pose_classes(session: Path, truth_b: np.ndarray, stature_m: float) -> dict[str, np.ndarray]:
@@ -714,6 +741,9 @@ def randomise_report(records: list[dict], summary: dict, corr: dict, hands: dict
         rows.append([str(r["draw"]), Path(r["clip"]).stem, *facs, _f(r["mpjpe"]["mpjpe_cm"]), _f(100 * r["swaps"]["rate"]),
                      ",".join(never_found(r)) or "-"])
     md += ["## Per draw", table(["draw", "clip", *short.values(), "MPJPE cm", "swaps %", "never found"], rows)]
+    if any(r.get("subject_errors") for r in records):
+        md += ["## The subject measured against the draw's truth (measured - true, cm; bench/subject_errors.py)",
+               subject_error_table(records)]
     if hands:
         md += ["## Hands at the face, together, one before the other (frames classified from the truth, "
                "pooled over the draws)", hand_pose_table(hands)]
