@@ -217,3 +217,15 @@ def test_process_runs_sessions_as_ray_tasks(session, cluster, tmp_path, capsys):
     assert printed.count("processed 45 frames") == 3
     for root in (a, b):
         assert (root / "output" / "joints3d.csv").read_bytes() == (local / "output" / "joints3d.csv").read_bytes()
+
+
+def test_a_ray_address_nobody_answers_is_one_line_and_exit_2(session, tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    root = _copy(session, tmp_path / "s")
+    assert main(["live", str(root), "--ray", f"127.0.0.1:{port}", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--ray 127.0.0.1:{port}" in err[0] and "no Ray cluster answers" in err[0]

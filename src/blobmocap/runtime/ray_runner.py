@@ -81,6 +81,8 @@ def connect(address: str):
     import ray  # noqa: PLC0415
 
     if not ray.is_initialized():
+        if address != "local":
+            _check_reachable(address)
         # the actors print nothing of their own; Ray's node logs stay in its session folder
         kwargs = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
         if address == "local":
@@ -88,6 +90,24 @@ def connect(address: str):
         else:
             ray.init(address=address, **kwargs)
     return ray
+
+
+def _check_reachable(address: str, timeout_s: float = 3.0) -> None:
+    """One line and exit 2 (InputError) when nothing listens at HOST:PORT, instead of
+    ray.init's minutes of retries."""
+    import socket  # noqa: PLC0415
+
+    from blobmocap.errors import InputError  # noqa: PLC0415
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # a form ray.init understands and we do not (ray://..., "auto")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise InputError(f"--ray {address}", f"no Ray cluster answers there ({exc.strerror or exc}); start its "
+                         "head with `ray start --head --port PORT` (README, 'Several machines')") from None
 
 
 class CameraChains:
