@@ -760,3 +760,67 @@ def test_a_facing_off_on_single_frames_does_not_hold_off_the_feet_flip(rig4):
                 out.append(f)
         return out
     assert flips_alternating() == []
+
+
+def _hands_and_feet_views(rig, hands_by: dict, feet_by: dict) -> list:
+    """seen_views' hand candidates ``hands_by`` and foot candidates ``feet_by`` in one
+    Tracked2D per camera (the feet's cuffs behind and above them: the subject faces +x)."""
+    hands = seen_views(rig, hands_by, [-0.03, 0.0, -0.06], "hands")
+    feet = seen_views(rig, feet_by, [-0.09, 0.0, 0.08], "feet")
+    return [Tracked2D(h.blobs, h.cuffs_uv, h.cuffs_count, None, h.hands, f.feet) for h, f in zip(hands, feet)]
+
+
+def test_a_hand_seen_as_two_regions_is_not_taken_for_the_lost_other_hand(rig4):
+    """Associate._echo. The right hand is raised and tracked, the left one lost (no
+    prediction) and hanging by the hip, seen in one view only. Views 1 and 2 see the right
+    hand as two regions (hand, and 10 cm from it the wrist's skin apart): their second
+    rays meet, and the search finds two "hands" at the right hand, of which the facing
+    calls the one more to the subject's left (+y) the left hand (CMU 131_02 in the
+    randomised draw 11: the real left hand, seen again on the next frame, was then given
+    the right hand's label by tracking). That second point is the tracked hand's: the
+    right hand alone is found, in both paths; with both hands tracked, two points this
+    close are two hands together and stay; farther than a hand's length they are the two
+    hands."""
+    rh = np.array([0.10, -0.30, 1.55])
+    wrist = rh + np.array([-0.02, 0.04, -0.09])  # 10 cm off: one hand's skin
+    lh = np.array([0.05, 0.25, 0.95])
+    feet_by = {v: [POINTS[LF], POINTS[RF]] for v in range(4)}  # a facing (+x) to label from
+    hands_by = {0: [rh], 1: [rh, wrist], 2: [wrist, rh], 3: [rh, lh]}
+    views = _hands_and_feet_views(rig4, hands_by, feet_by)
+    pred = np.full((len(BLOBS), 3), np.nan)
+    pred[RH] = rh + [0.01, 0.0, -0.01]  # the right hand tracked, the left one lost
+
+    def run(pred, **config):
+        fast = Associate().open(list(rig4), config=AssociateConfig(kernel="numba", **config))
+        ref = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy", **config))
+        a = fast.process(views, TORSO, pred)
+        _assert_same(a, ref.process(views, TORSO, pred))
+        return a
+
+    # without the rule (a hand's length of 0): the wrist's point is labelled the left hand
+    a = run(pred, hand_echo_m=0.0)
+    np.testing.assert_allclose(a.points[0], wrist, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
+    assert "init:hands" in a.flags
+    # with it: the right hand alone, with its own candidates; the left hand not found
+    a = run(pred)
+    assert "echo:hands" in a.flags
+    assert np.isnan(a.points[0]).all()
+    np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
+    assert np.isnan(a.uv[:, LH]).all()
+    for v in range(4):
+        np.testing.assert_allclose(a.uv[v, RH], rig4[v].project(rh[None])[0], atol=1e-9)
+    # both hands tracked (hands together): two hands, labelled by the predictions
+    both = pred.copy()
+    both[LH] = wrist
+    a = run(both)
+    assert "echo:hands" not in a.flags
+    np.testing.assert_allclose(a.points[0], wrist, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
+    # the left hand found a hand's length from the right one, the left still lost: two hands
+    far = rh + np.array([0.0, 0.20, 0.0])
+    views = _hands_and_feet_views(rig4, {0: [rh], 1: [rh, far], 2: [far, rh], 3: [rh, lh]}, feet_by)
+    a = run(pred)
+    assert "echo:hands" not in a.flags
+    np.testing.assert_allclose(a.points[0], far, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], rh, atol=1e-3)

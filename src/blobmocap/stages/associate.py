@@ -17,7 +17,9 @@ candidates: sock regions); the labels are decided once, in 3-D:
    candidates unexplained, a pair is looked for that explains more: feet may share
    candidates (merged, or one behind the other), hands need candidates of their own
    (``_shared_pair``). Predicted positions of the
-   previous frame also enter as hypotheses, so a hand seen well stays tracked.
+   previous frame also enter as hypotheses, so a hand seen well stays tracked. While one
+   hand is tracked and the other lost, two "hands" within a hand's length of each other
+   at the tracked one are one hand seen as two regions (``_echo``).
 3. Left/right: while tracked, the pairing with the smaller distance to the predicted
    positions; at initialisation, from the facing: the subject faces where the feet
    point (foot centre minus its cuff, the trouser hem, in 3-D), and the subject's left
@@ -130,6 +132,11 @@ class AssociateConfig:
     hand_cross_m: float = 0.10
     hand_front_m: float = 0.10
     hand_flip_s: float = 0.5
+    #: a hand's length (m, 1.70 m subject: wrist to fingertip, 0.108 of the stature). One
+    #: hand's skin can be two regions in some views (a split region, the forearm apart):
+    #: two "hands" this close, where one hand is tracked and the other lost, are one hand
+    #: (``Associate._echo``)
+    hand_echo_m: float = 0.18
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
@@ -335,6 +342,10 @@ class Associate:
             r = rays[name]
             found = self._find(r, torso if torso_ok else None, self.reach[name], None if pred is None else pred[[a, b]],
                                exclusive=name == "hands")  # hands: two points of their own (see _shared_pair)
+            if name == "hands" and len(found) == 2:
+                echo = self._echo(found[0][0], found[1][0], None if pred is None else pred[[a, b]], flags)
+                if echo >= 0:
+                    found = [found[1 - echo]]
             points[name] = found
             for slot, (X, support) in enumerate(found):
                 blob, cuff = (a, ca) if slot == 0 else (b, cb)
@@ -411,6 +422,13 @@ class Associate:
                                                     int(np.count_nonzero(sup[0] >= 0)), name != "feet")
                     if ok:
                         pts, sup, nf = pts2, sup2, 2
+                if name == "hands" and nf == 2:
+                    echo = self._echo(pts[0], pts[1], None if pred is None else pred[[a, b]], flags)
+                    if echo >= 0:  # the other point alone, in slot 0 (as _process_numpy's list)
+                        keep = 1 - echo
+                        pts2, sup2 = _NAN23.copy(), np.full((2, C), -1, np.int64)
+                        pts2[0], sup2[0] = pts[keep], sup[keep]
+                        pts, sup, nf = pts2, sup2, 1
             found[name] = (cands, o, cuff_d, pts, sup, nf)
         # facing from the feet: foot points minus their cuffs, in 3-D
         (_, _, _, _, n), o, cuff_d, pts, sup, nf = found["feet"]
@@ -647,6 +665,35 @@ class Associate:
                 mine = sup[:, h]
             out.append(({v: int(k[i, h]) for i, v in enumerate(views) if mine[i]}, int(h)))
         return out
+
+    def _echo(self, X0, X1, pred_ab, flags) -> int:
+        """Both paths, the hands' two points X0, X1 (3,) m: the index of the one that is an
+        echo of the other (dropped; flag ``echo:hands``), or -1.
+
+        One hand's skin can be two regions in two views (a region split in two, the wrist
+        or forearm apart from the hand): two rays through the second regions meet next to
+        the hand, and the search finds two "hands" a few centimetres apart. While both
+        hands are tracked the predictions tell two hands together from that; but while one
+        is lost there is nothing to say the second point is not the lost hand, and it was
+        labelled from the facing, taking the lost hand's label to the tracked one's place
+        (randomised draw 11, CMU 131_02, 3 cameras: the left hand by the hip seen in one
+        view only, the raised right hand two regions in two of the three). So with one hand
+        tracked and the other lost, two points within a hand's length of each other, one
+        of them within the track gate of the tracked hand's prediction, are that hand: the
+        one nearer its prediction is kept. A lost hand found again next to the other (hands
+        parting after a clasp) is taken once they are a hand's length apart; until then
+        it stays lost (held, or at the seen one by ``merge_lost_hand`` when held near it)."""
+        if pred_ab is None:
+            return -1
+        tracked = np.all(np.isfinite(pred_ab), axis=1)
+        if int(tracked.sum()) != 1 or not (_d(X0, X1) < self.cfg.hand_echo_m * self.scale):
+            return -1
+        p = pred_ab[int(np.argmax(tracked))]
+        d0, d1 = _d(X0, p), _d(X1, p)
+        if not (min(d0, d1) < self.cfg.track_gate_m):
+            return -1
+        flags.append("echo:hands")
+        return 0 if d1 < d0 else 1
 
     def _refine(self, support, r: _Rays) -> np.ndarray:
         rows = [r.row[v, k] for v, k in support.items()]
