@@ -79,3 +79,22 @@ def test_no_measurement_gives_nan_rows():
     assert np.isnan(no_head).all()
     behind = shoulder_slice([ok], [cam], ShirtOnly(), HEAD + np.array([6.0, 0, 0]), TORSO + np.array([6.0, 0, 0]), STATURE)
     assert np.isnan(behind).all()  # Q behind the camera
+
+
+def test_a_seam_between_arm_and_trunk_is_bridged_and_a_wide_gap_is_not():
+    """Where an upper arm lies over the trunk, the shading at its contour leaves a pixel
+    or two that are not shirt: the run goes on across them, the arm counted in (the
+    soccer kick's slices came out 8-9 cm narrow for it). A gap wider than BRIDGE_M (the
+    arm held away from the trunk) still ends the run."""
+    cam = camera()
+    m_per_px = 3.0 / 500.0  # at Q's depth
+    img = painted(cam, 40, 35)  # 76 px of shirt
+    q = np.array([TORSO[0], TORSO[1], HEAD[2] - SLICE_BELOW_HEAD * STATURE])
+    u, v = np.rint(cam.project(q[None])[0]).astype(int)
+    img[v, u - 25 : u - 23] = (20, 20, 20)  # a 2 px (1.2 cm) seam left of Q
+    img[v, u + 20 : u + 26] = (128, 128, 128)  # a 6 px (3.6 cm) gap right of Q
+    out = shoulder_slice([img], [cam], ShirtOnly(), HEAD, TORSO, STATURE)
+    assert out[0, 2] == pytest.approx((40 + 20) * m_per_px, rel=1e-9)  # seam bridged, gap not
+    # without the bridge, the seam ends the run: the width the kick's slices had
+    plain = shoulder_slice([img], [cam], ShirtOnly(), HEAD, TORSO, STATURE, bridge_m=0.0)
+    assert plain[0, 2] == pytest.approx((23 + 20) * m_per_px, rel=1e-9)

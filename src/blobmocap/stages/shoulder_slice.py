@@ -34,11 +34,32 @@ from blobmocap.colour import ColourLUT
 from blobmocap.conventions import COLOR_CLASSES
 from blobmocap.geometry.camera import Camera
 
-__all__ = ["SLICE_BELOW_HEAD", "shoulder_slice"]
+__all__ = ["BRIDGE_M", "SLICE_BELOW_HEAD", "shoulder_slice"]
 
 #: The slice's depth below the head blob, as a fraction of the stature.
 SLICE_BELOW_HEAD = 0.16
+#: m, the widest gap in the run of shirt pixels that is taken as a seam within the shirt
+#: and bridged: where an upper arm lies over the trunk in a view, the shading at its
+#: contour leaves a pixel or two that the colour table does not call shirt, and the run
+#: stopped there, counting the arm out (docs/accuracy-notes.md, "The shoulder slices'
+#: seams"). A real gap between a hanging arm and the trunk is left open when wider.
+BRIDGE_M = 0.02
 _SHIRT = COLOR_CLASSES.index("shirt")
+
+
+def _bridge(shirt: np.ndarray, max_px: float) -> np.ndarray:
+    """``shirt`` (W,) bool with every run of False no wider than ``max_px`` between two
+    shirt pixels set True."""
+    if not max_px >= 1:
+        return shirt
+    edges = np.flatnonzero(np.diff(shirt.astype(np.int8)))
+    out = shirt.copy()
+    # a gap starts after a shirt pixel (edge e: shirt[e] and not shirt[e + 1]) and ends
+    # before the next shirt pixel
+    for e0, e1 in zip(edges[:-1], edges[1:]):
+        if shirt[e0] and not shirt[e0 + 1] and e1 - e0 <= max_px:
+            out[e0 + 1 : e1 + 1] = True
+    return out
 
 
 def shoulder_slice(
@@ -48,6 +69,7 @@ def shoulder_slice(
     head: np.ndarray,
     torso: np.ndarray,
     stature_m: float,
+    bridge_m: float = BRIDGE_M,
 ) -> np.ndarray:
     """The shirt's width through the shoulder-level point Q in each view.
 
@@ -55,6 +77,8 @@ def shoulder_slice(
     cameras : the rig's cameras, in the same order.  lut : the session's colour table.
     head, torso : (3,) m world, this frame's head and torso blobs (NaN = unknown).
     stature_m : m, the subject's height.
+    bridge_m : m at Q's depth, gaps in the row's shirt no wider than this are taken as
+        shirt (seams of shading where an arm's contour lies over the trunk).
     Returns (V, 4) float64 rows ``(ex, ey, width_m, z_m)``: the unit horizontal world
     direction of the view's image rows, the run's width in metres at Q's depth and Q's
     height (the slice's z); NaN rows where there is no measurement.
@@ -78,12 +102,15 @@ def shoulder_slice(
         shirt = lut.identify(image[row : row + 1])[0] == _SHIRT
         if not shirt[col]:
             continue
+        depth = float(cam.to_cam(q[None])[0, 2])
+        if not depth > 0:
+            continue
+        shirt = _bridge(shirt, bridge_m * float(cam.K[0, 0]) / depth)
         gaps_left = np.flatnonzero(~shirt[:col])
         gaps_right = np.flatnonzero(~shirt[col:])
         if gaps_left.size == 0 or gaps_right.size == 0:
             continue  # the run reaches the image border: its width is unknown
         first, last = gaps_left[-1] + 1, col + gaps_right[0] - 1
-        depth = float(cam.to_cam(q[None])[0, 2])
         # the image row's direction in the world, made horizontal
         ex, ey = float(cam.R[0, 0]), float(cam.R[0, 1])
         n = math.hypot(ex, ey)
