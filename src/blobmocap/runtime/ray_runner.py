@@ -70,7 +70,8 @@ REJOIN_WAIT_S = 30.0
 
 def connect(address: str):
     """Join the Ray cluster at ``address`` ("local": start one on this machine, bound to
-    127.0.0.1). Returns the ``ray`` module; a driver already connected is reused."""
+    127.0.0.1). Returns the ``ray`` module; a driver already connected to that cluster (or,
+    for "local", to any) is reused."""
     if address == "local":
         # Ray, left alone, takes the machine's external address and listens on every
         # interface; this keeps the node address and its listeners on loopback
@@ -80,9 +81,11 @@ def connect(address: str):
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray  # noqa: PLC0415
 
+    if address != "local":
+        _check_reachable(address)
+        if ray.is_initialized() and ray.get_runtime_context().gcs_address != address:
+            ray.shutdown()  # connected elsewhere: this run asked for that cluster
     if not ray.is_initialized():
-        if address != "local":
-            _check_reachable(address)
         # the actors print nothing of their own; Ray's node logs stay in its session folder
         kwargs = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
         if address == "local":
