@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 DEMO_OUT ?= demo_session
 
-.PHONY: demo test bench clean chromium
+.PHONY: demo test bench clean chromium ss
 
 $(BIN)/python:
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found (blobmocap needs Python 3.11)"; exit 2; }
@@ -33,8 +33,17 @@ chromium:
 	    echo "warning: chromium not found and not root: the viewer's browser tests will skip"; \
 	  fi; }
 
+# the Ray tests check every listener with `ss -ltnp` (Debian's iproute2)
+ss:
+	@command -v ss >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null; \
+	  else \
+	    echo "warning: ss (iproute2) not found and not root: the Ray listener test will fail"; \
+	  fi; }
+
 # with chromium present, a browser test that cannot run fails instead of skipping
-test: $(VENV)/.installed-test chromium
+test: $(VENV)/.installed-test chromium ss
 	BLOBMOCAP_REQUIRE_BROWSER=$$(command -v chromium >/dev/null 2>&1 && echo 1) $(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed-test
