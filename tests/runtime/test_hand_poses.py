@@ -101,7 +101,6 @@ def test_a_hand_at_the_face_stays_on_the_face(sessions, pose):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the guard's last 0.3 s (the left jab) put the right wrist 20-31 cm off; not analysed yet")
 def test_a_hand_at_the_face_stays_on_the_face_p95(sessions):
     s = sessions("guard")
     e = _wrist_cm(s, s["cls"]["at_face"], "right")
@@ -123,8 +122,9 @@ def test_a_hand_lost_at_the_face_is_flagged_and_put_against_it(sessions):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="crossing hands merge where they pass; the hand still seen keeps its label, "
-                   "the other is labelled again from the facing (init:hands), which crossed hands contradict")
+@pytest.mark.xfail(strict=True, reason="3 of 45 frames (13-14, 35): where the hands pass the hand behind is lost and "
+                   "reported at the seen one (merged3d, 12-16 cm off its truth), and its wrist lands nearer the other's "
+                   "truth than its own by more than the swap margin; the labels themselves are right")
 def test_crossing_hands_keep_their_identity(sessions):
     s = sessions("crossing")
     assert s["cls"]["occluded"].any() or s["cls"]["together"].any()

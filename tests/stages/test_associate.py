@@ -797,11 +797,11 @@ def test_a_hand_seen_as_two_regions_is_not_taken_for_the_lost_other_hand(rig4):
         _assert_same(a, ref.process(views, TORSO, pred))
         return a
 
-    # without the rule (a hand's length of 0): the wrist's point is labelled the left hand
+    # without the rule (a hand's length of 0): the wrist's point is taken for the lost
+    # left hand (the tracked right hand keeps the point at its prediction)
     a = run(pred, hand_echo_m=0.0)
     np.testing.assert_allclose(a.points[0], wrist, atol=1e-3)
     np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
-    assert "init:hands" in a.flags
     # with it: the right hand alone, with its own candidates; the left hand not found
     a = run(pred)
     assert "echo:hands" in a.flags
@@ -824,3 +824,61 @@ def test_a_hand_seen_as_two_regions_is_not_taken_for_the_lost_other_hand(rig4):
     assert "echo:hands" not in a.flags
     np.testing.assert_allclose(a.points[0], far, atol=1e-3)
     np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
+
+
+@pytest.mark.parametrize("tracked", [LH, RH])
+def test_crossed_hands_with_one_lost_are_labelled_by_the_tracked_one(rig4, tracked):
+    """Associate._decide. Crossed hands (the right one over on the subject's left, +y, in
+    front of the chest) with one of them lost in the merge where they passed (no
+    prediction) and both found again: the point at the tracked hand's prediction is that
+    hand, the other the lost one, in both paths. The facing (+x, from the feet) says the
+    opposite of crossed hands: with no prediction at all they are labelled from it
+    (``init:hands``), swapped."""
+    lh = np.array([0.30, -0.12, 1.15])  # the left hand crossed over to the subject's right
+    rh = np.array([0.18, 0.10, 1.15])
+    feet_by = {v: [POINTS[LF], POINTS[RF]] for v in range(4)}
+    views = _hands_and_feet_views(rig4, {v: [lh, rh] for v in range(4)}, feet_by)
+    truth = {LH: lh, RH: rh}
+
+    def run(pred):
+        fast = Associate().open(list(rig4), config=AssociateConfig(kernel="numba"))
+        ref = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy"))
+        a = fast.process(views, TORSO, pred)
+        _assert_same(a, ref.process(views, TORSO, pred))
+        return a
+
+    pred = np.full((len(BLOBS), 3), np.nan)
+    pred[tracked] = truth[tracked] + [0.02, -0.03, 0.01]  # where the tracked one went on
+    a = run(pred)
+    assert "one-tracked:hands" in a.flags and "init:hands" not in a.flags
+    np.testing.assert_allclose(a.points[0], lh, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], rh, atol=1e-3)
+    for v in range(4):
+        np.testing.assert_allclose(a.uv[v, LH], rig4[v].project(lh[None])[0], atol=1e-9)
+        np.testing.assert_allclose(a.uv[v, RH], rig4[v].project(rh[None])[0], atol=1e-9)
+    # the tracked hand's prediction farther than the track gate from both points: it
+    # tracks neither, and the pair is labelled from the facing
+    pred[tracked] = truth[tracked] + [0.0, 0.0, 0.5]
+    a = run(pred)
+    assert "init:hands" in a.flags
+    np.testing.assert_allclose(a.points[0], rh, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], lh, atol=1e-3)
+
+
+def test_a_track_that_puts_a_hand_beside_the_trunk_on_the_other_side_yields_to_the_facing(rig4):
+    """Associate._one_tracked's limit: hands beside the trunk (not in front of it), one
+    tracked, whose prediction would make the hand 0.30 m on the subject's right the left
+    one. A hand cannot cross beside the trunk: the track went over to the other hand, and
+    the facing labels the pair (``init:hands``), in both paths."""
+    left, right = np.array([0.0, 0.30, 1.0]), np.array([0.0, -0.30, 1.0])  # facing +x: left = +y
+    feet_by = {v: [POINTS[LF], POINTS[RF]] for v in range(4)}
+    views = _hands_and_feet_views(rig4, {v: [left, right] for v in range(4)}, feet_by)
+    pred = np.full((len(BLOBS), 3), np.nan)
+    pred[LH] = right + [0.02, 0.03, 0.0]  # the "left" track on the right hand
+    fast = Associate().open(list(rig4), config=AssociateConfig(kernel="numba"))
+    ref = Associate().open(list(rig4), config=AssociateConfig(kernel="numpy"))
+    a = fast.process(views, TORSO, pred)
+    _assert_same(a, ref.process(views, TORSO, pred))
+    assert "init:hands" in a.flags and "one-tracked:hands" not in a.flags
+    np.testing.assert_allclose(a.points[0], left, atol=1e-3)
+    np.testing.assert_allclose(a.points[1], right, atol=1e-3)

@@ -21,9 +21,11 @@ candidates: sock regions); the labels are decided once, in 3-D:
    hand is tracked and the other lost, two "hands" within a hand's length of each other
    at the tracked one are one hand seen as two regions (``_echo``).
 3. Left/right: while tracked, the pairing with the smaller distance to the predicted
-   positions; at initialisation, from the facing: the subject faces where the feet
-   point (foot centre minus its cuff, the trouser hem, in 3-D), and the subject's left
-   is ``up x forward`` of that (hands take the same facing; the seed assumes an
+   positions (hands with one tracked and the other lost: by the tracked one, where that
+   puts neither hand beside the trunk on the other side, ``_one_tracked``); at
+   initialisation, from the facing: the subject faces where the feet point (foot
+   centre minus its cuff, the trouser hem, in 3-D), and the subject's left is
+   ``up x forward`` of that (hands take the same facing; the seed assumes an
    uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
    the first frame, is labelled again from the first facing, and where that disagrees
    with tracking the guess on, the guessed frames are relabelled offline; a single point
@@ -768,8 +770,66 @@ class Associate:
         if n == 1:
             return self._single_side(pts[0], pred_ab, facing, torso, flags, name, swap)
         if name == "hands" and n == 2:
+            swap = self._one_tracked(pts[0], pts[1], pred_ab, torso, facing, flags, swap)
             return self._hands_check(pts[0], pts[1], torso, facing, flags, swap)
         return swap
+
+    def _one_tracked(self, X0, X1, pred_ab, torso, facing, flags, swap: bool) -> bool:
+        """Both paths, two hands X0, X1 (3,) m found while one is tracked and the other
+        lost: the decision ``swap`` came from the facing, or a guess without one (no
+        prediction pairs both); the
+        point nearer the tracked hand's prediction (within the track gate) is that hand
+        instead, unless that puts a hand where it cannot be (:meth:`_misplaced`) and the
+        facing's labels do not (flag ``one-tracked:hands`` where this changes the labels).
+
+        Crossed hands contradict the facing (a right hand crossed over is on the body's
+        left), and where they pass in front of the chest one is before the other on the
+        lines of sight: one skin region, the hand behind is lost, and it is found again
+        crossed (studio/hand_poses.py "crossing": labelled from the facing, they stayed
+        swapped to the end of the crossing). A hand cannot cross behind or beside the
+        trunk, so there the facing stays the judge: a track gone over to the other hand
+        after a bad frame is put right by it (randomised draw 6, walk-turn: a ghost
+        labelled from the facing on one frame, the tracked "right" hand the left one)."""
+        if pred_ab is None:
+            return swap
+        tracked = np.all(np.isfinite(pred_ab), axis=1)
+        if int(tracked.sum()) != 1:
+            return swap
+        t = int(np.argmax(tracked))
+        d0, d1 = _d(X0, pred_ab[t]), _d(X1, pred_ab[t])
+        if not (min(d0, d1) < self.cfg.track_gate_m):
+            return swap
+        by_track = (d1 < d0) == (t == 0)  # X0 is the right hand
+        if by_track == swap:
+            return swap
+        L, R = (X1, X0) if by_track else (X0, X1)
+        as_labelled, as_swapped = self._misplaced(L, R, torso, facing)
+        if as_labelled and not as_swapped:
+            return swap
+        if "init:hands" in flags:  # the facing's labels are not the ones given
+            flags.remove("init:hands")
+        flags.append("one-tracked:hands")
+        return by_track
+
+    def _misplaced(self, L, R, torso, facing) -> tuple[bool, bool]:
+        """Whether the hands labelled left L and right R (3,) m put a hand where it cannot
+        be, and whether they would, swapped: more than ``hand_cross_m`` beyond the torso blob
+        on the other side and less than ``hand_front_m`` in front of it (the arm would pass
+        through the trunk; crossed arms reach across in front). (False, False) without a
+        torso or a facing."""
+        cfg = self.cfg
+        # Python floats: a handful of products per frame, cheaper than numpy on 3-vectors
+        t0, t1 = float(torso[0]), float(torso[1])
+        f0, f1 = float(facing[0]), float(facing[1])
+        if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(f0) and math.isfinite(f1)):
+            return False, False
+        cross, front = cfg.hand_cross_m * self.scale, cfg.hand_front_m * self.scale
+
+        def wrong(X, side: float) -> bool:  # side: +1 for the left hand; left = up x facing
+            r0, r1 = float(X[0]) - t0, float(X[1]) - t1
+            return side * (f0 * r1 - f1 * r0) < -cross and f0 * r0 + f1 * r1 < front
+
+        return wrong(L, 1.0) or wrong(R, -1.0), wrong(R, 1.0) or wrong(L, -1.0)
 
     def _single_side(self, X, pred_ab, facing, torso, flags, name: str, swap: bool) -> bool:
         """One point of a pair that no prediction tracks: the subject's side of the torso
@@ -886,22 +946,11 @@ class Associate:
         (``Associated.relabel``) go back to where the score started, or to the pair's last
         labelling from the facing when that came at most ``hand_flip_frames`` before it.
         """
-        cfg = self.cfg
-        # Python floats: a handful of products per frame, cheaper than numpy on 3-vectors
-        t0, t1 = float(torso[0]), float(torso[1])
-        f0, f1 = float(facing[0]), float(facing[1])
-        if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(f0) and math.isfinite(f1)):
+        if not all(math.isfinite(float(v)) for v in (torso[0], torso[1], facing[0], facing[1])):
             self._hands_wrong = 0
             return swap
         L, R = (X1, X0) if swap else (X0, X1)
-        cross, front = cfg.hand_cross_m * self.scale, cfg.hand_front_m * self.scale
-
-        def wrong(X, side: float) -> bool:  # side: +1 for the left hand; left = up x facing
-            r0, r1 = float(X[0]) - t0, float(X[1]) - t1
-            return side * (f0 * r1 - f1 * r0) < -cross and f0 * r0 + f1 * r1 < front
-
-        as_labelled = wrong(L, 1.0) or wrong(R, -1.0)
-        as_swapped = wrong(R, 1.0) or wrong(L, -1.0)
+        as_labelled, as_swapped = self._misplaced(L, R, torso, facing)
         if as_labelled and not as_swapped:
             if self._hands_wrong == 0:
                 self._since["hands"] = self._frame
