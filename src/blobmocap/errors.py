@@ -15,3 +15,7 @@ class InputError(Exception):
         self.where = str(where)
         self.problem = problem
         super().__init__(f"{self.where}: {problem}")
+
+    def __reduce__(self):
+        # pickled whole (a Ray task's error comes back to the CLI as this, not as a traceback)
+        return (type(self), (self.where, self.problem))

@@ -229,3 +229,11 @@ def test_a_ray_address_nobody_answers_is_one_line_and_exit_2(session, tmp_path, 
     assert main(["live", str(root), "--ray", f"127.0.0.1:{port}", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--ray 127.0.0.1:{port}" in err[0] and "no Ray cluster answers" in err[0]
+
+
+def test_process_on_ray_reports_a_bad_session_as_one_line_and_exit_2(session, cluster, tmp_path, capsys):
+    bad = tmp_path / "empty"
+    bad.mkdir()
+    assert main(["process", str(bad), "--ray", cluster.address, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "calibration.toml" in err[0] and "not found" in err[0]
