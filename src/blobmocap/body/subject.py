@@ -234,11 +234,7 @@ def measure_subject(xyz: np.ndarray, hints: np.ndarray | None, fps: float, pose:
     arm = _measured(0.5 * (arms[0] + arms[1]), f"hands, {tag}: shoulder (prior breadth) to hand blob - hand/2")
     if arm is not None:
         out["arm_m"] = arm
-        k = p.upper_arm / (p.upper_arm + p.forearm)
-        out["upper_arm_m"] = dataclasses.replace(arm, value=arm.value * k, spread=arm.spread * k,
-                                                 source=arm.source + ", split in the prior's ratio")
-        out["forearm_m"] = dataclasses.replace(arm, value=arm.value * (1 - k), spread=arm.spread * (1 - k),
-                                               source=arm.source + ", split in the prior's ratio")
+        out["upper_arm_m"], out["forearm_m"] = _split(arm, p.upper_arm, p.forearm)
         # what the span measures: the shoulders' half breadth + the arm (exact for a T; an A's
         # arms lean in, so a breadth d off moves it by d (1 - cos drop) less)
         out["half_span_m"] = Measured(arm.value + p.shoulder_half_width, arm.spread,
@@ -270,9 +266,13 @@ def measure_subject(xyz: np.ndarray, hints: np.ndarray | None, fps: float, pose:
                                               f"below the head")
     if leg is not None:
         out["leg_m"] = leg
-        k = p.thigh / (p.thigh + p.shank)
-        out["thigh_m"] = dataclasses.replace(leg, value=leg.value * k, spread=leg.spread * k,
-                                             source=leg.source + ", split in the prior's ratio")
-        out["shank_m"] = dataclasses.replace(leg, value=leg.value * (1 - k), spread=leg.spread * (1 - k),
-                                             source=leg.source + ", split in the prior's ratio")
+        out["thigh_m"], out["shank_m"] = _split(leg, p.thigh, p.shank)
     return out
+
+
+def _split(whole: Measured, upper: float, lower: float) -> tuple[Measured, Measured]:
+    """A two-link limb's measured length split in the prior's ratio of its links (the
+    blobs see only the limb's ends)."""
+    k = upper / (upper + lower)
+    return tuple(dataclasses.replace(whole, value=whole.value * f, spread=whole.spread * f,
+                                     source=whole.source + ", split in the prior's ratio") for f in (k, 1 - k))

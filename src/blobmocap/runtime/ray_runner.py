@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -206,7 +206,7 @@ class _Group:
     actor: object = None
     ready_ref: object = None  # a starting actor's hello() (None once it has answered)
     offset_us: int = 0  # head clock - actor clock
-    steps: list = None  # step calls in flight, oldest first
+    steps: list = field(default_factory=list)  # step calls in flight, oldest first
     credits: int = 0  # lossless: steps it may still be sent
     ended: bool = False  # every camera's input ended
     node_id: str = ""  # the Ray node its actor runs on
@@ -243,22 +243,22 @@ class RayLiveRunner(LiveRunner):
                     owner[c] = n
                     break
         groups: list[_Group] = []
-        by_node: dict[str, list[int]] = {}
+        by_node: dict[str | None, list[int]] = {}  # node id (None: no node owns them) -> cameras
         for c in self.cams:
-            by_node.setdefault(owner[c]["NodeManagerAddress"] + "/" + owner[c]["NodeID"] if c in owner else "any",
-                               []).append(c)
-        for key, cams in by_node.items():
-            if key == "any":
-                cpus = sum(n["Resources"].get("CPU", 0) for n in nodes)
+            by_node.setdefault(owner[c]["NodeID"] if c in owner else None, []).append(c)
+        for node_id, cams in by_node.items():
+            node = next((n for n in nodes if n["NodeID"] == node_id), None)
+            if node is None:
+                cpus, where = sum(n["Resources"].get("CPU", 0) for n in nodes), "any"
             else:
-                cpus = next(n for n in nodes if key.endswith(n["NodeID"]))["Resources"].get("CPU", 1)
+                cpus, where = node["Resources"].get("CPU", 1), node["NodeManagerAddress"]
             k = self.cfg.workers or int(max(1, min(len(cams), cpus)))
             k = max(1, min(k, len(cams)))
             for w in range(k):
                 part = tuple(cams[w::k])
-                res = {} if key == "any" else {CAMERA_RESOURCE.format(rig[c].name): _RESOURCE_SLIVER for c in part}
-                groups.append(_Group(part, res, key.split("/")[0], steps=[]))
-        unbound = by_node.get("any", [])
+                res = {} if node is None else {CAMERA_RESOURCE.format(rig[c].name): _RESOURCE_SLIVER for c in part}
+                groups.append(_Group(part, res, where))
+        unbound = by_node.get(None, [])
         if unbound and owner:
             self.summary.warn("no node declares camera:" + ", camera:".join(rig[c].name for c in unbound)
                               + "; those cameras run wherever Ray places them")
