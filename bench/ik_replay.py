@@ -146,6 +146,7 @@ class Session:
     output: np.ndarray | None  # (F, J, 3) the pipeline's own joints, when there
     slices: np.ndarray | None = None  # (F, V, 4) shoulder-level slices (output/slices.csv), when there
     trunk_axes: np.ndarray | None = None  # (F, 3) the shirt's axis (output/trunk_axis.csv), when there
+    shanks: np.ndarray | None = None  # (F, 2, 4) the shanks from the trousers (output/shank_axis.csv), when there
 
 
 def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
@@ -181,6 +182,23 @@ def load_trunk_axes(path: Path, frames: np.ndarray) -> np.ndarray | None:
             i = where.get(int(r["frame"]))
             if i is not None:
                 out[i] = [float(r[k]) for k in ("ax", "ay", "az")]
+    return out
+
+
+def load_shanks(path: Path, frames: np.ndarray) -> np.ndarray | None:
+    """(len(frames), 2, 4) rows (ux, uy, uz, score) of output/shank_axis.csv per leg, NaN
+    where a frame/leg has none; None when the file is missing (a session processed before it)."""
+    if not path.exists():
+        return None
+    import csv  # noqa: PLC0415
+
+    out = np.full((len(frames), 2, 4), np.nan)
+    where = {int(f): i for i, f in enumerate(frames)}
+    with path.open(newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            i = where.get(int(r["frame"]))
+            if i is not None:
+                out[i, ("left_leg", "right_leg").index(r["leg"])] = [float(r[k]) for k in ("ux", "uy", "uz", "score")]
     return out
 
 
@@ -227,7 +245,9 @@ def load_session(root: Path, args) -> Session:
     cuffs = np.where(held[..., None], np.nan, cuffs)
     slices = load_slices(out / "slices.csv", frames)
     axes = load_trunk_axes(out / "trunk_axis.csv", frames)
-    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices, axes)
+    shanks = load_shanks(out / "shank_axis.csv", frames)
+    return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices, axes,
+                   shanks)
 
 
 # ------------------------------------------------------------------------- running
@@ -273,7 +293,8 @@ def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, B
     stage = PoseStage().open(prior_dims(s, args), cfg)
     if args.estimate == "session":  # the runner's optional first pass
         stage.calibrate(s.blobs, s.hints, None if args.no_slices else s.slices,
-                        trunk_axes=None if args.no_slices else s.trunk_axes)
+                        trunk_axes=None if args.no_slices else s.trunk_axes,
+                        shanks=None if args.no_slices else s.shanks)
     joints = np.empty_like(s.truth)
     t0 = time.perf_counter()
     for f in range(len(s.blobs)):

@@ -51,6 +51,10 @@ __all__ = ["MEASURED", "SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGra
 #: often, s (every 3rd frame at 30 fps).
 SLICE_EVERY_S = 0.1
 
+#: How far up the shank its direction is measured from the ankle cuff (stages/shank_axis.py),
+#: as a fraction of the shank: the trousers' tube below the knee's bulge.
+SHANK_FOLLOW = 0.6
+
 #: Without a height in session.toml, the stature is measured from the head blob over the
 #: session's first STATURE_PASS_S seconds (a perception pre-pass with the default height).
 STATURE_PASS_S = 3.0
@@ -145,7 +149,11 @@ MEASURED = {
     "shoulder_half_width": "shoulder slices or the wrists' reach", "torso_below_neck_m": "head-torso blob distance",
     "foot_blob_m": "foot blob - ankle cuff", "arm_hint_offset_m": "hand blob - wrist cuff",
     "head_lean_rad": "head - torso blob lean",
+    "thigh": "shanks in the trousers", "shank": "shanks in the trousers",
+    "neck_height": "shanks in the trousers (the hips' height)",
 }
+#: what only the shanks' fit measures: reported only where it ran (a spread above 0)
+_FROM_SHANKS = ("thigh", "shank", "neck_height")
 
 
 def measured_subject(est) -> dict:
@@ -162,6 +170,8 @@ def measured_subject(est) -> dict:
         if v is None:
             continue
         sd = spread.get(name)
+        if name in _FROM_SHANKS and not sd:
+            continue  # the prior's: too few shanks measured (or none: no ankle cuffs)
         out[name] = {"value": round(float(v), 4), "spread": None if sd is None or not np.isfinite(sd) else round(sd, 4),
                      "from": source}
     return out
@@ -194,6 +204,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
     from blobmocap.io.outputs import PerceptionWriter, PoseWriter  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.shank_axis import SHANK_COLUMNS, shank_axis  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
     from blobmocap.stages.trunk_axis import trunk_axis  # noqa: PLC0415
     from blobmocap.runtime.subject import subject_for_run  # noqa: PLC0415
@@ -219,12 +230,15 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     perception = PerceptionWriter(out, fps)
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
     wa = CsvWriter(out / "trunk_axis.csv", ["frame", "ax", "ay", "az"], precision=6)
+    wk = CsvWriter(out / "shank_axis.csv", list(SHANK_COLUMNS), precision=6)
     # the BVH is opened after the first pass: its offsets are the subject measured there
     poses = PoseWriter(out, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
-    kept_rects, kept_slices, kept_axes = [], [], []
+    kept_rects, kept_slices, kept_axes, kept_shanks = [], [], [], []
+    shank_guess = np.full((2, 3), np.nan)  # the previous frame's shanks: where to search
+    shank_length = SHANK_FOLLOW * graph.pose.dims.shank
     no_slice, no_axis = np.full((len(rig), 4), np.nan), np.full(3, np.nan)
     cams = list(rig)
     slice_every = max(1, round(SLICE_EVERY_S * fps))
@@ -259,6 +273,14 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     wa.write([f, *ax])
             kept_slices.append(sl)
             kept_axes.append(ax)
+            # the shanks from the trousers above the ankle cuffs: the knees' evidence
+            ankles = cuff_hints(per.cuffs3d)[2:4] if cfg.use_cuffs else np.full((2, 3), np.nan)
+            shanks = shank_axis(images, cams, lut, ankles, shank_guess, shank_length)
+            for leg, row in enumerate(shanks):
+                if np.isfinite(row[0]):
+                    wk.write([f, ("left_leg", "right_leg")[leg], *row])
+            shank_guess = np.where(np.isfinite(shanks[:, :3]), shanks[:, :3], shank_guess)
+            kept_shanks.append(shanks)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
@@ -281,6 +303,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 np.stack(kept_hints) if cfg.use_cuffs else None,
                 np.stack(kept_slices),
                 trunk_axes=np.stack(kept_axes),
+                shanks=np.stack(kept_shanks),
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             measured = measured_subject(est)
@@ -312,7 +335,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
     finally:
         perception.close()
-        for w in (ws, wa):
+        for w in (ws, wa, wk):
             w.close()
         poses.close()
         for ow in overlays:

@@ -113,6 +113,7 @@ __all__ = [
     "SubjectEstimate",
     "estimate_spread",
     "estimate_subject",
+    "fit_leg_split",
     "fit_reach_sphere",
     "fit_shoulder_breadth",
     "head_lean_plan",
@@ -284,6 +285,13 @@ class PoseConfig:
     trunk_lean_rad: float = 0.0
     fit_reach: bool = True
     fit_legs: bool = False
+    #: with ``estimate_dims`` and the shanks measured (``calibrate(..., shanks)``), fit the
+    #: hips' height below the head and the legs' length to the knees those shanks put at
+    #: ankle + shank (:func:`fit_leg_split`)
+    fit_shanks: bool = False
+    #: in [0, 1], how far a leg's swivel is pulled from the model's towards the one its
+    #: measured shank gives (the knee at ankle + shank · u); 0 = off
+    shank_swivel_weight: float = 0.0
     #: m or None: the shoulders' half breadth + upper arm + forearm, measured in a T-pose
     #: (SESSION/subject.toml's half_span_m); the arm is then this less the breadth (the
     #: slices' or the dims'), split in the dims' ratio, instead of the reach fit's
@@ -323,7 +331,7 @@ class PoseConfig:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"PoseConfig.{name}: expected a finite number >= 0, got {value!r}")
-        for name in ("hint_weight", "hint_swivel_weight", "leg_hint_swivel_weight"):
+        for name in ("hint_weight", "hint_swivel_weight", "leg_hint_swivel_weight", "shank_swivel_weight"):
             value = getattr(self, name)
             if value is None and name == "leg_hint_swivel_weight":
                 continue
@@ -416,6 +424,8 @@ IMAGE_SETTINGS: dict = {
     "heading_smooth_s": 8 / 30,
     "axis_smooth_s": 2 / 30,
     "lean_window_s": 1.0,
+    "fit_shanks": True,
+    "shank_swivel_weight": 0.5,
 }
 
 
@@ -572,6 +582,9 @@ class PoseStage:
         self._heading_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed headings
         self._lean_plan: np.ndarray | None = None  # (F, 1) rad, calibrate's head-lean changes
         self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
+        self._shank_plan: np.ndarray | None = None  # (F, 2, 4) calibrate's measured shanks
+        self._pass_frame: int | None = None  # the row calibrate's passes are solving
+        self._shank_now: list | None = None  # this frame's two shanks (world unit or None)
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
         self._set_estimate(self._estimate)
@@ -611,7 +624,7 @@ class PoseStage:
         self._neutral_points = [tuple(map(tuple, p)) for p in np.stack([mid, end, tip], axis=1).tolist()]
 
     def _reset_estimation(self) -> None:
-        self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": []}
+        self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": [], "shank": []}
         self._est_frames = 0
         self._est_limit: int | None = None
         self._reach_every = 4 * self.estimate_every  # online arm fits (0 = none)
@@ -629,6 +642,7 @@ class PoseStage:
         hints: np.ndarray | None = None,
         slices: np.ndarray | None = None,
         trunk_axes: np.ndarray | None = None,
+        shanks: np.ndarray | None = None,
     ) -> SubjectEstimate:
         """A first pass over a whole session: estimate the subject from all its frames.
 
@@ -643,6 +657,11 @@ class PoseStage:
             (:func:`blobmocap.stages.trunk_axis.trunk_axis`, NaN rows where not measured):
             with ``lean_window_s`` and the smoothed headings, the head's lean β0 then
             follows its lasting changes against the trunk (:func:`head_lean_plan`).
+        shanks : (F, 2, 4) or None, per frame the left and right shank directions from the
+            trousers (:func:`blobmocap.stages.shank_axis.shank_axis` rows ``(ux, uy, uz,
+            score)``, world, NaN where not measured): with ``fit_shanks`` the hips' height
+            and the legs' length are fitted to the knees they give (:func:`fit_leg_split`),
+            and with ``shank_swivel_weight`` every frame's knees turn towards them.
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
         stage estimates over its first ``estimate_s`` seconds instead). With
@@ -658,6 +677,12 @@ class PoseStage:
             slices = np.asarray(slices, dtype=np.float64)
             if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
                 raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
+        self._shank_plan = None
+        if shanks is not None:
+            shanks = np.asarray(shanks, dtype=np.float64)
+            if shanks.shape != (xyz.shape[0], 2, 4):
+                raise ValueError(f"shanks: expected ({xyz.shape[0]}, 2, 4), got {shanks.shape}")
+            self._shank_plan = shanks
         if trunk_axes is not None:
             trunk_axes = np.asarray(trunk_axes, dtype=np.float64)
             if trunk_axes.shape != (xyz.shape[0], 3):
@@ -675,7 +700,7 @@ class PoseStage:
             self._est_limit = xyz.shape[0] + 1  # no warm-up limit: every frame counts
             self._reach_every = 0  # no arm fit yet
             wrists = self._run(xyz, hints, record=slices is not None)
-            first = estimate_subject({**self._samples, "reach": []}, self._prior_estimate(), self.config)
+            first = estimate_subject({**self._samples, "reach": [], "shank": []}, self._prior_estimate(), self.config)
             below = self._below if first.torso_below_neck_m is None else first.torso_below_neck_m
             first = dataclasses.replace(first, torso_below_neck_m=below)
             if slices is not None:
@@ -686,6 +711,7 @@ class PoseStage:
             self._set_estimate(first)
             self._reset_state()
             self._samples["reach"] = []
+            self._samples["shank"] = []
             self._collect_only, self._est_frozen = True, False
             self._run(xyz, hints)
             self._collect_only = False
@@ -719,9 +745,11 @@ class PoseStage:
         (NaN where the root or an arm was held or neutral: not this frame's)."""
         out = np.full((xyz.shape[0], 2), np.nan) if record else None
         for f in range(xyz.shape[0]):
+            self._pass_frame = f  # the shanks' row (the other plans are not the passes')
             _, flags = self.solve(xyz[f], None if hints is None else hints[f])
             if out is not None and not any(fl in _NOT_THIS_FRAME for fl in flags):
                 out[f] = self.last_joints()[[_LEFT_WRIST, _RIGHT_WRIST], 2]
+        self._pass_frame = None
         return out
 
     def _prior_estimate(self) -> SubjectEstimate:
@@ -804,6 +832,7 @@ class PoseStage:
                 self._est_frozen = True
 
         self._forward_now = None
+        self._shank_now = self._shanks_at(frame if frame is not None else self._pass_frame)
         R, pelvis = self._solve_root(rows, hint_rows, dofs, flags, frame)
         if self._headings is not None:  # calibrate's heading pass: one row per frame
             self._headings.append(np.full(3, np.nan) if self._forward_now is None else self._forward_now)
@@ -813,6 +842,15 @@ class PoseStage:
         self._dofs = dofs
         self.last_flags = tuple(flags)
         return dofs.copy(), self.last_flags
+
+    def _shanks_at(self, frame: int | None) -> list | None:
+        """The two measured shank directions (world unit tuples, None where not measured)
+        of row ``frame`` of calibrate's ``shanks``, or None."""
+        if self._shank_plan is None or frame is None or not 0 <= frame < len(self._shank_plan):
+            return None
+        rows = self._shank_plan[frame]
+        out = [tuple(r[:3].tolist()) if np.all(np.isfinite(r[:3])) else None for r in rows]
+        return out if any(o is not None for o in out) else None
 
     def _solve_root(
         self, rows: list, hint_rows: list | None, dofs: np.ndarray, flags: list[str], frame: int | None = None
@@ -988,6 +1026,10 @@ class PoseStage:
             warm = self._limb_ok[i]
             lower = self._lower[i]
             passes = 2 if hint_ok and blob_ok and i >= 2 and self._hint_offset[i] > 0 else 1
+            shank = None  # this leg's measured shank direction, body frame
+            if i >= 2 and self._shank_now is not None and self._shank_now[i - 2] is not None:
+                shank = tuple(ik._vdot(col, self._shank_now[i - 2]) for col in R_cols)  # R^T u
+                lower, passes = ik._vscale(shank, -1.0), 1  # knee -> ankle, for the cuff's offset
             held_foot = None
             if i >= 2 and blob_ok and not hint_ok and self._foot_age[i - 2] <= self.foot_hold_frames:
                 w = self._foot_world[i - 2]
@@ -995,7 +1037,7 @@ class PoseStage:
                 flags.append(f"foot_held:{name}")
             for _ in range(passes):
                 if hint_ok:
-                    goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower)
+                    goal, along, across, target = self._hinted_goal(i, blob if blob_ok else None, hint, lower, shank)
                 elif held_foot is not None:
                     goal = ik._vadd(blob, held_foot, -self._tip_blob[i])
                     along, across, target = self._l2[i], 0.0, self._swivel.angle1
@@ -1025,6 +1067,8 @@ class PoseStage:
                     self._foot_age[i - 2] = 0
             if hint_ok and not self._est_frozen and self.config.fit_reach:
                 self._samples["reach"].append((i, goal[0], goal[1], goal[2]))
+            if shank is not None and hint_ok and not self._est_frozen and self.config.fit_shanks:
+                self._samples["shank"].append((i, *goal, *shank))
             lat, lon, sw = limb.lat, limb.lon, limb.swivel
             if previous is not None:
                 lat, lon = _unwrap_lat_lon(lat, lon, previous[i][0], previous[i][1])
@@ -1073,37 +1117,44 @@ class PoseStage:
         d2 = (o[0] - hint[0]) ** 2 + (o[1] - hint[1]) ** 2 + (o[2] - hint[2]) ** 2
         return d2 < cfg.arm_hint_other_wrist_m**2
 
-    def _hinted_goal(self, i: int, blob: list | None, hint: list, lower: tuple):
+    def _hinted_goal(self, i: int, blob: list | None, hint: list, lower: tuple, shank: tuple | None = None):
         """Goal, along, across and swivel target of limb ``i`` with a hint (body frame).
 
         blob : the hand/foot blob or None (unseen: the hint alone is the goal).
         lower : the link-2 direction for the cuff offset (previous frame's or this one's).
+        shank : a leg's measured shank direction (ankle → knee, unit) or None.
         """
-        cfg = self.config
         offset = self._hint_offset[i]
         if blob is None:
-            return ik._vadd(hint, lower, offset), self._l2[i], 0.0, self._swivel.angle1
-        goal, direction = ik.fuse_hint(
-            i, blob, hint, lower, 2.0 * self._tip_blob[i], weight=self._hint_weight[i], offset=offset
-        )
+            goal, direction = ik._vadd(hint, lower, offset), None
+        else:
+            goal, direction = ik.fuse_hint(
+                i, blob, hint, lower, 2.0 * self._tip_blob[i], weight=self._hint_weight[i], offset=offset
+            )
         target = self._swivel.angle1
-        if self._swivel_weight[i] > 0:
+        if shank is not None and self.config.shank_swivel_weight > 0:
+            target = self._hinted_swivel(i, goal, None, shank)
+        elif direction is not None and self._swivel_weight[i] > 0:
             target = self._hinted_swivel(i, goal, direction)
         return goal, self._l2[i], 0.0, target
 
-    def _hinted_swivel(self, i: int, goal: tuple, direction: tuple):
+    def _hinted_swivel(self, i: int, goal: tuple, direction: tuple | None, shank: tuple | None = None):
         """A swivel target pulled towards the swivel the hint measures.
 
         Arms: the hint's forearm direction u puts the elbow at ``wrist - forearm · u``.
         Legs: the foot direction t lies in the leg plane on the knee's side, so the knee's
-        offset from the hip → ankle line is along t made perpendicular to it.
+        offset from the hip → ankle line is along t made perpendicular to it; a measured
+        shank u puts the knee at ``ankle + shank · u`` (``shank_swivel_weight``).
         """
-        if i < 2:
+        weight = self._swivel_weight[i]
+        if shank is not None:
+            knee = ik._vadd(goal, shank, self._l2[i])
+            offset, weight = ik._vadd(knee, self._root[i], -1.0), self.config.shank_swivel_weight
+        elif i < 2:
             elbow = ik._vadd(goal, direction, -self._l2[i])
             offset = ik._vadd(elbow, self._root[i], -1.0)
         else:
             offset = direction
-        weight = self._swivel_weight[i]
         model = self._swivel.angle1
 
         def target(limb: int, d: tuple, e0: tuple, e90: tuple) -> float:
@@ -1185,6 +1236,64 @@ def fit_reach_sphere(
             break
     c[idx] = x[:-1]
     return c, float(x[-1])
+
+
+def fit_leg_split(rows: np.ndarray, dims: BodyDims, config: PoseConfig, iters: int = 20) -> tuple[float, float]:
+    """Where the hips sit below the head and how long the legs are, from measured shanks.
+
+    rows : (N, 7) ``(limb, ax, ay, az, ux, uy, uz)``: a leg (2 left, 3 right), its ankle
+        goal (m) and its measured shank direction (unit, ankle → knee), in the body frame
+        relative to the pelvis the samples were solved with (``dims``'s).
+    The knee lies at ``ankle + shank · u``, and the thigh's length from the hip: so
+    ``|ankle + k shank u - hip(up)| = k thigh``, with ``hip(up) = (0, ±hip_half_width,
+    up)`` (the pelvis raised by ``up``) and the legs scaled by ``k``. Straight legs fix
+    only ``up - (k - 1)(thigh + shank)``, the hip's height against the legs' reach, which
+    is what the knees' bend follows; bent knees separate the two only to second order (a
+    hip 5 cm higher on legs 6 % longer changes the residuals by 5 mm), so a change of both
+    together is split by the priors. Priors of sd ``config.fit_sigma_m`` on ``up`` and on
+    ``(k - 1)(thigh + shank)``; residuals weigh as in :func:`fit_reach_sphere` (the
+    session as one observation of 2 cm), with Huber weights beyond 3 cm (a shank
+    measured on the other leg's trousers). (A prior tying the two through the measured
+    stature did worse: the ankle's height and the head's above the neck are the
+    prior's too, and skeletons differ there.)
+    Returns ``(up, k)``, m and a ratio, clamped to ±0.15 neck_height and 0.85-1.15.
+    """
+    rows = np.asarray(rows, dtype=np.float64)
+    ankle, u = rows[:, 1:4].copy(), rows[:, 4:7].copy()
+    right = rows[:, 0] == 3
+    ankle[right, 1] *= -1.0  # the right leg mirrored onto the left
+    u[right, 1] *= -1.0
+    l1, l2 = dims.thigh, dims.shank
+    l0 = l1 + l2
+    hip = np.array([0.0, dims.hip_half_width, 0.0])
+    scale, huber = 0.02, 0.03
+    sig = config.fit_sigma_m
+
+    def residuals(x):
+        up, k = x
+        knee = ankle + (k * l2) * u
+        r = np.linalg.norm(knee - (hip + np.array([0.0, 0.0, up])), axis=1) - k * l1
+        return r, np.array([up, (k - 1.0) * l0]) / sig
+
+    x = np.array([0.0, 1.0])
+    for _ in range(iters):
+        r, p = residuals(x)
+        w = np.where(np.abs(r) <= huber, 1.0, huber / np.maximum(np.abs(r), 1e-12))
+        jr, jp = np.empty((len(r), 2)), np.empty((2, 2))
+        for j, h in enumerate((1e-5, 1e-5)):
+            dx = np.zeros(2)
+            dx[j] = h
+            r1, p1 = residuals(x + dx)
+            jr[:, j], jp[:, j] = (r1 - r) / h, (p1 - p) / h
+        # data: the weighted mean square over scale²; priors: (x / sigma)² each
+        a = (jr * w[:, None]).T @ jr / (w.sum() * scale**2) + jp.T @ jp
+        g = (jr * w[:, None]).T @ r / (w.sum() * scale**2) + jp.T @ p
+        step = np.linalg.solve(a, -g)
+        x = x + step
+        if np.max(np.abs(step)) < 1e-7:
+            break
+    up = min(max(float(x[0]), -0.15 * dims.neck_height), 0.15 * dims.neck_height)
+    return up, min(max(float(x[1]), 0.85), 1.15)
 
 
 def _stature(dims: BodyDims) -> float:
@@ -1337,6 +1446,13 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
         up = min(max(float(c[2]), -0.15 * d.neck_height), 0.15 * d.neck_height)
         dims = dataclasses.replace(
             dims, thigh=d.thigh * k, shank=d.shank * k, neck_height=d.neck_height - up,
+            shoulder_height=dims.shoulder_height - up,
+        )
+    shanks = np.asarray(samples.get("shank", ()), dtype=np.float64).reshape(-1, 7)
+    if config.fit_shanks and len(shanks) >= 2 * _MIN_SAMPLES:
+        up, k = fit_leg_split(shanks, d, config)
+        dims = dataclasses.replace(
+            dims, thigh=d.thigh * k, shank=d.shank * k, neck_height=dims.neck_height - up,
             shoulder_height=dims.shoulder_height - up,
         )
     n = int(max(hand.size, foot.size, lean.size) // 2)
