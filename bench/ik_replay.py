@@ -147,6 +147,7 @@ class Session:
     slices: np.ndarray | None = None  # (F, V, 4) shoulder-level slices (output/slices.csv), when there
     trunk_axes: np.ndarray | None = None  # (F, 3) the shirt's axis (output/trunk_axis.csv), when there
     shanks: np.ndarray | None = None  # (F, 2, 4) the shanks from the trousers (output/shank_axis.csv), when there
+    hand_reach: np.ndarray | None = None  # (F, 2) the hands' skin beyond the blobs (output/hand_reach.csv), when there
 
 
 def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
@@ -202,6 +203,23 @@ def load_shanks(path: Path, frames: np.ndarray) -> np.ndarray | None:
     return out
 
 
+def load_hand_reach(path: Path, frames: np.ndarray) -> np.ndarray | None:
+    """(len(frames), 2) m of output/hand_reach.csv per hand, NaN where a frame/hand has
+    none; None when the file is missing (a session processed before it)."""
+    if not path.exists():
+        return None
+    import csv  # noqa: PLC0415
+
+    out = np.full((len(frames), 2), np.nan)
+    where = {int(f): i for i, f in enumerate(frames)}
+    with path.open(newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            i = where.get(int(r["frame"]))
+            if i is not None:
+                out[i, ("left_hand", "right_hand").index(r["hand"])] = float(r["reach_m"])
+    return out
+
+
 def load_session(root: Path, args) -> Session:
     info = read_session_info(root)
     height = info.height_m if info.height_m is not None else 1.70
@@ -246,8 +264,9 @@ def load_session(root: Path, args) -> Session:
     slices = load_slices(out / "slices.csv", frames)
     axes = load_trunk_axes(out / "trunk_axis.csv", frames)
     shanks = load_shanks(out / "shank_axis.csv", frames)
+    reach = load_hand_reach(out / "hand_reach.csv", frames)
     return Session(root.name, source, height, truth, blobs, None if args.no_hints else cuffs, joints, slices, axes,
-                   shanks)
+                   shanks, reach)
 
 
 # ------------------------------------------------------------------------- running
@@ -294,7 +313,8 @@ def run_session(s: Session, args, overrides: dict) -> tuple[np.ndarray, float, B
     if args.estimate == "session":  # the runner's optional first pass
         stage.calibrate(s.blobs, s.hints, None if args.no_slices else s.slices,
                         trunk_axes=None if args.no_slices else s.trunk_axes,
-                        shanks=None if args.no_slices else s.shanks)
+                        shanks=None if args.no_slices else s.shanks,
+                        hand_reach=None if args.no_slices else s.hand_reach)
     joints = np.empty_like(s.truth)
     t0 = time.perf_counter()
     for f in range(len(s.blobs)):

@@ -3,6 +3,7 @@ real-capture conditions (absent person, black view, corrupt frame) and bad input
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -84,6 +85,16 @@ def test_outputs_have_the_documented_columns(processed: Path) -> None:
     assert np.all(ax[:, 0] % 3 == 0)
     np.testing.assert_allclose(np.linalg.norm(ax[:, 1:], axis=1), 1.0, atol=1e-5)
     assert np.all(ax[:, 3] > 0.5)
+    # the shanks from the trousers (the knees' evidence) and the hands' reach, per frame
+    with open(out / "shank_axis.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {r["leg"] for r in rows} <= {"left_leg", "right_leg"}
+    u = np.array([[float(r[k]) for k in ("ux", "uy", "uz")] for r in rows])
+    np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0, atol=1e-5)
+    assert np.median(u[:, 2]) > 0.7  # shanks run up from the ankles, mostly upright in a walk
+    with open(out / "hand_reach.csv") as f:
+        reach = np.array([float(r["reach_m"]) for r in csv.DictReader(f)])
+    assert reach.size and 0.03 < np.median(reach) < 0.25  # blob to fingertips
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == N
     for cam in ("cam0", "cam1", "cam2", "cam3"):

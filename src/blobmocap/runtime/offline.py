@@ -151,9 +151,11 @@ MEASURED = {
     "head_lean_rad": "head - torso blob lean",
     "thigh": "shanks in the trousers", "shank": "shanks in the trousers",
     "neck_height": "shanks in the trousers (the hips' height)",
+    "hand_blob_m": "the hands' skin beyond their blobs",
 }
-#: what only the shanks' fit measures: reported only where it ran (a spread above 0)
-_FROM_SHANKS = ("thigh", "shank", "neck_height")
+#: what only the shanks' fit and the hands' reach measure: reported only where they ran
+#: (a spread above 0)
+_FROM_SHANKS = ("thigh", "shank", "neck_height", "hand_blob_m")
 
 
 def measured_subject(est) -> dict:
@@ -163,6 +165,7 @@ def measured_subject(est) -> dict:
     ``SubjectEstimate.spread``) and what it is measured from."""
     dims, spread = dataclasses.asdict(est.dims), est.spread or {}
     values = {**dims, "torso_below_neck_m": est.torso_below_neck_m, "foot_blob_m": est.foot_blob_m,
+              "hand_blob_m": est.hand_blob_m,
               "arm_hint_offset_m": est.arm_hint_offset_m, "head_lean_rad": est.head_lean_rad}
     out = {}
     for name, source in MEASURED.items():
@@ -204,6 +207,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
     from blobmocap.io.outputs import PerceptionWriter, PoseWriter  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.hand_reach import hand_reach  # noqa: PLC0415
     from blobmocap.stages.shank_axis import SHANK_COLUMNS, shank_axis  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
     from blobmocap.stages.trunk_axis import trunk_axis  # noqa: PLC0415
@@ -231,12 +235,13 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
     wa = CsvWriter(out / "trunk_axis.csv", ["frame", "ax", "ay", "az"], precision=6)
     wk = CsvWriter(out / "shank_axis.csv", list(SHANK_COLUMNS), precision=6)
+    wh = CsvWriter(out / "hand_reach.csv", ["frame", "hand", "reach_m"])
     # the BVH is opened after the first pass: its offsets are the subject measured there
     poses = PoseWriter(out, fps)
     if cfg.overlay:
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
-    kept_rects, kept_slices, kept_axes, kept_shanks = [], [], [], []
+    kept_rects, kept_slices, kept_axes, kept_shanks, kept_reach = [], [], [], [], []
     shank_guess = np.full((2, 3), np.nan)  # the previous frame's shanks: where to search
     shank_length = SHANK_FOLLOW * graph.pose.dims.shank
     no_slice, no_axis = np.full((len(rig), 4), np.nan), np.full(3, np.nan)
@@ -281,6 +286,14 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     wk.write([f, ("left_leg", "right_leg")[leg], *row])
             shank_guess = np.where(np.isfinite(shanks[:, :3]), shanks[:, :3], shank_guess)
             kept_shanks.append(shanks)
+            # how far each hand's skin reaches beyond its blob: where the blob sits on the hand
+            wrists = cuff_hints(per.cuffs3d)[0:2] if cfg.use_cuffs else np.full((2, 3), np.nan)
+            hands = b3.xyz[[BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]]
+            reach = hand_reach(images, cams, lut, hands, wrists)
+            for k, r in enumerate(reach):
+                if np.isfinite(r):
+                    wh.write([f, ("left_hand", "right_hand")[k], r])
+            kept_reach.append(reach)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
@@ -304,6 +317,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 np.stack(kept_slices),
                 trunk_axes=np.stack(kept_axes),
                 shanks=np.stack(kept_shanks),
+                hand_reach=np.stack(kept_reach),
             )
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             measured = measured_subject(est)
@@ -335,7 +349,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                             cv2.imwrite(str(out / "overlay" / f"{c.name}.png"), pic)
     finally:
         perception.close()
-        for w in (ws, wa, wk):
+        for w in (ws, wa, wk, wh):
             w.close()
         poses.close()
         for ow in overlays:

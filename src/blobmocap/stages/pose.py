@@ -114,6 +114,7 @@ __all__ = [
     "estimate_spread",
     "estimate_subject",
     "fit_leg_split",
+    "hand_blob_from_reach",
     "fit_reach_sphere",
     "fit_shoulder_breadth",
     "head_lean_plan",
@@ -292,6 +293,15 @@ class PoseConfig:
     #: in [0, 1], how far a leg's swivel is pulled from the model's towards the one its
     #: measured shank gives (the knee at ankle + shank · u); 0 = off
     shank_swivel_weight: float = 0.0
+    #: with ``estimate_dims`` and the hands' reaches measured (``calibrate(...,
+    #: hand_reach)``), the wrist → hand blob distance is the hand's length less the
+    #: median reach (:mod:`blobmocap.stages.hand_reach`) instead of half the hand
+    hand_blob_from_reach: bool = False
+    #: with ``estimate_dims`` and ``leg_hint_offset_m`` None, the ankle cuffs' offset up
+    #: the shank is their height on planted feet (the 10th percentile of their heights
+    #: above the floor, z = 0) less the ankle's height, instead of the wrist cuffs'
+    #: offset: the trousers' hem and the sleeves' are cut apart
+    leg_offset_from_floor: bool = False
     #: m or None: the shoulders' half breadth + upper arm + forearm, measured in a T-pose
     #: (SESSION/subject.toml's half_span_m); the arm is then this less the breadth (the
     #: slices' or the dims'), split in the dims' ratio, instead of the reach fit's
@@ -425,6 +435,8 @@ IMAGE_SETTINGS: dict = {
     "axis_smooth_s": 2 / 30,
     "lean_window_s": 1.0,
     "fit_shanks": True,
+    "hand_blob_from_reach": True,
+    "leg_offset_from_floor": True,
     "shank_swivel_weight": 0.5,
 }
 
@@ -584,6 +596,7 @@ class PoseStage:
         self._torso_plan: np.ndarray | None = None  # (F, 3) calibrate's smoothed torso blobs
         self._shank_plan: np.ndarray | None = None  # (F, 2, 4) calibrate's measured shanks
         self._pass_frame: int | None = None  # the row calibrate's passes are solving
+        self._hand_blob: float | None = None  # m, calibrate's wrist -> hand blob from the reaches
         self._shank_now: list | None = None  # this frame's two shanks (world unit or None)
         self._swivel = config.swivel_model()
         self._estimate = SubjectEstimate.from_prior(dims, config)
@@ -624,7 +637,7 @@ class PoseStage:
         self._neutral_points = [tuple(map(tuple, p)) for p in np.stack([mid, end, tip], axis=1).tolist()]
 
     def _reset_estimation(self) -> None:
-        self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": [], "shank": []}
+        self._samples: dict[str, list] = {"hand": [], "foot": [], "lean": [], "reach": [], "shank": [], "ankle_cuff_z": []}
         self._est_frames = 0
         self._est_limit: int | None = None
         self._reach_every = 4 * self.estimate_every  # online arm fits (0 = none)
@@ -643,6 +656,7 @@ class PoseStage:
         slices: np.ndarray | None = None,
         trunk_axes: np.ndarray | None = None,
         shanks: np.ndarray | None = None,
+        hand_reach: np.ndarray | None = None,
     ) -> SubjectEstimate:
         """A first pass over a whole session: estimate the subject from all its frames.
 
@@ -662,6 +676,10 @@ class PoseStage:
             score)``, world, NaN where not measured): with ``fit_shanks`` the hips' height
             and the legs' length are fitted to the knees they give (:func:`fit_leg_split`),
             and with ``shank_swivel_weight`` every frame's knees turn towards them.
+        hand_reach : (F, 2) m or None, per frame how far each hand's skin reaches beyond
+            its blob (:func:`blobmocap.stages.hand_reach.hand_reach`, NaN where not
+            measured): with ``hand_blob_from_reach`` the wrist → blob distance is the
+            hand's length less their median (:func:`hand_blob_from_reach`).
         The stage then starts afresh (no previous pose) with the estimate fixed, so that
         every frame, the first included, is solved with it (offline runs; online, the
         stage estimates over its first ``estimate_s`` seconds instead). With
@@ -677,6 +695,13 @@ class PoseStage:
             slices = np.asarray(slices, dtype=np.float64)
             if slices.ndim != 3 or slices.shape[0] != xyz.shape[0] or slices.shape[2] != 4:
                 raise ValueError(f"slices: expected ({xyz.shape[0]}, V, 4), got {slices.shape}")
+        self._hand_blob = None
+        if hand_reach is not None:
+            hand_reach = np.asarray(hand_reach, dtype=np.float64)
+            if hand_reach.shape != (xyz.shape[0], 2):
+                raise ValueError(f"hand_reach: expected ({xyz.shape[0]}, 2), got {hand_reach.shape}")
+            if self.config.hand_blob_from_reach and self.config.estimate_dims:
+                self._hand_blob = hand_blob_from_reach(hand_reach, self.prior_dims)
         self._shank_plan = None
         if shanks is not None:
             shanks = np.asarray(shanks, dtype=np.float64)
@@ -717,6 +742,10 @@ class PoseStage:
             self._collect_only = False
             final = estimate_subject(self._samples, first, self.config)
             spread = estimate_spread(self._samples, first, self.config)
+            if self._hand_blob is not None:
+                spread["hand_blob_m"] = _jackknife(
+                    hand_reach.reshape(-1), lambda x: hand_blob_from_reach(x, self.prior_dims) or math.nan
+                )
             if slices is not None and final.shoulder_half_width_m is not None:
                 spread["shoulder_half_width"] = _jackknife(
                     samples, lambda x: fit_shoulder_breadth(x, self.prior_dims, self.config) or math.nan
@@ -753,7 +782,10 @@ class PoseStage:
         return out
 
     def _prior_estimate(self) -> SubjectEstimate:
-        return SubjectEstimate.from_prior(self.prior_dims, self.config)
+        est = SubjectEstimate.from_prior(self.prior_dims, self.config)
+        if self._hand_blob is not None:  # measured by calibrate from the hands' reach
+            est = dataclasses.replace(est, hand_blob_m=self._hand_blob)
+        return est
 
     def _collect(self, rows: list, hint_rows: list | None) -> None:
         """Per-frame samples for :func:`estimate_subject` (world floats)."""
@@ -762,6 +794,8 @@ class PoseStage:
         hand, foot = self._samples["hand"], self._samples["foot"]
         for k in range(4):
             b, h = rows[_LIMB_BLOBS[k]], hint_rows[k]
+            if k >= 2 and _finite(h):
+                self._samples["ankle_cuff_z"].append(h[2])
             if _finite(b) and _finite(h):
                 dist = math.sqrt((b[0] - h[0]) ** 2 + (b[1] - h[1]) ** 2 + (b[2] - h[2]) ** 2)
                 (hand if k < 2 else foot).append(dist)
@@ -1296,6 +1330,19 @@ def fit_leg_split(rows: np.ndarray, dims: BodyDims, config: PoseConfig, iters: i
     return up, min(max(float(x[1]), 0.85), 1.15)
 
 
+def hand_blob_from_reach(reach: np.ndarray, dims: BodyDims) -> float | None:
+    """The wrist → hand blob distance (m): the hand's length (``dims.hand``, wrist to
+    fingertips: among the steadiest proportions, about ±5 % between adults) less the
+    median of how far the skin reaches beyond the blob (m, any shape, NaN = not measured;
+    both hands pooled: the model is symmetric), clamped to 0.1-0.7 of the hand; None with
+    fewer than 15 measurements."""
+    reach = np.asarray(reach, dtype=np.float64).reshape(-1)
+    reach = reach[np.isfinite(reach)]
+    if reach.size < _MIN_SAMPLES:
+        return None
+    return min(max(dims.hand - float(np.median(reach)), 0.1 * dims.hand), 0.7 * dims.hand)
+
+
 def _stature(dims: BodyDims) -> float:
     """The standing height of ``dims``: the head centre's standing height over its ratio
     to the stature (H for ``BodyDims.from_height(H)``, within 1 % for its other ratios)."""
@@ -1370,13 +1417,13 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
     prior.
 
     * Cuff offsets (unless fixed in the config). The cuff lies on the forearm behind the
-      wrist and the hand blob beyond it, so median |hand - cuff| = hand/2 + offset. The
-      hand's length is among the steadiest proportions (about ±5 % between adults, so
-      ±0.5 cm on hand/2; the retargeted clips of shared/data all place the hand tip at
-      0.108 of the skeleton's own size, so their 2 mm spread says nothing more): offset
-      = median |hand - cuff| - hand/2. The ankle
-      cuff comes from the same ring (``Track2DConfig.cuff_radius_px``, so the same metres
-      at the same camera distance): the same offset, unless the config fixes it.
+      wrist and the hand blob beyond it, so median |hand - cuff| = hand_blob_m + offset,
+      with ``hand_blob_m`` the prior's (hand/2) or the one measured from the hands'
+      reach (``hand_blob_from_reach``): offset = median |hand - cuff| - hand_blob_m.
+      The ankle cuff: with ``leg_offset_from_floor``, its height on planted feet (the
+      10th percentile of ``ankle_cuff_z``, the cuffs' heights above the floor) less the
+      ankle's; otherwise the wrist's offset (the same ring, so the same metres at the
+      same camera distance; but hems and sleeves are cut apart).
     * Foot blob: with the cuff ``offset`` up the shank and the blob at a right angle to
       it, |foot - cuff|² = foot_blob² + offset².
     * Head lean ``β0`` (``neck="lean"``): the body axis is head - torso tilted back by β0,
@@ -1394,7 +1441,10 @@ def estimate_subject(samples: dict[str, list], prior: SubjectEstimate, config: P
     arm_off, leg_off = prior.arm_hint_offset_m, prior.leg_hint_offset_m
     if config.arm_hint_offset_m is None and hand.size >= _MIN_SAMPLES:
         arm_off = min(max(float(np.median(hand)) - prior.hand_blob_m, 0.0), 0.5 * d.forearm)
-    if config.leg_hint_offset_m is None:
+    cuff_z = np.asarray(samples.get("ankle_cuff_z", ()), dtype=np.float64)
+    if config.leg_hint_offset_m is None and config.leg_offset_from_floor and cuff_z.size >= _MIN_SAMPLES:
+        leg_off = min(max(float(np.percentile(cuff_z, 10)) - d.ankle_height, 0.0), 0.5 * d.shank)
+    elif config.leg_hint_offset_m is None:
         leg_off = arm_off
     foot_blob = prior.foot_blob_m
     if foot.size >= _MIN_SAMPLES:
