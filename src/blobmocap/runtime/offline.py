@@ -286,13 +286,16 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                     wk.write([f, ("left_leg", "right_leg")[leg], *row])
             shank_guess = np.where(np.isfinite(shanks[:, :3]), shanks[:, :3], shank_guess)
             kept_shanks.append(shanks)
-            # how far each hand's skin reaches beyond its blob: where the blob sits on the hand
-            wrists = cuff_hints(per.cuffs3d)[0:2] if cfg.use_cuffs else np.full((2, 3), np.nan)
-            hands = b3.xyz[[BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]]
-            reach = hand_reach(images, cams, lut, hands, wrists)
-            for k, r in enumerate(reach):
-                if np.isfinite(r):
-                    wh.write([f, ("left_hand", "right_hand")[k], r])
+            # how far each hand's skin reaches beyond its blob: where the blob sits on the
+            # hand (a statistic over the session, so on the slices' frames)
+            reach = np.full(2, np.nan)
+            if f % slice_every == 0:
+                wrists = cuff_hints(per.cuffs3d)[0:2] if cfg.use_cuffs else np.full((2, 3), np.nan)
+                hands = b3.xyz[[BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]]
+                reach = hand_reach(images, cams, lut, hands, wrists)
+                for k, r in enumerate(reach):
+                    if np.isfinite(r):
+                        wh.write([f, ("left_hand", "right_hand")[k], r])
             kept_reach.append(reach)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])

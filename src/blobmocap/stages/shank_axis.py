@@ -46,8 +46,11 @@ N_SAMPLES = 8
 #: trouser leg's radius (the studio's: 4-8 cm), so that the score rises to the medial
 #: line of one leg but not further into the wider region of two legs side by side
 TUBE_RADIUS_M = 0.06
-#: rad, the search cap round the guess and its coarse and fine grid steps
+#: rad, the search cap round straight up, and round a guess (the last frame's shank: a
+#: swinging shank turns by up to 20 degrees a frame at 30 frames/s), and the coarse and
+#: fine grid steps
 CAP_RAD = math.radians(60.0)
+GUESS_CAP_RAD = math.radians(30.0)
 COARSE_RAD = math.radians(6.0)
 FINE_RAD = math.radians(1.5)
 #: a direction counts when its score is at least this fraction of the best possible
@@ -142,7 +145,8 @@ def shank_axis(
     images : one (H, W, 3) uint8 BGR image per camera (None = no frame).
     cameras : the rig's cameras, in the same order.  lut : the session's colour table.
     cuffs : (2, 3) m world, the left and right ankle cuff points (NaN row = not seen).
-    guesses : (2, 3) unit directions to search round (NaN row: straight up).
+    guesses : (2, 3) unit directions to search round, within ``GUESS_CAP_RAD`` (NaN row:
+        straight up, within ``CAP_RAD``; so too where nothing near the guess scores).
     length_m : m, how far up the shank to follow the trousers (below the knee).
     Returns (2, 4): per leg ``(ux, uy, uz, score)``, the unit direction and its score in
     [0, 1]; NaN where the cuff is unseen, fewer than two views see the trousers there,
@@ -156,19 +160,27 @@ def shank_axis(
         cuff = cuffs[leg]
         if not np.all(np.isfinite(cuff)):
             continue
-        g = guesses[leg]
-        g = g / np.linalg.norm(g) if np.all(np.isfinite(g)) and np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
         views = [_View(cam, img, lut, cuff, length_m + TUBE_RADIUS_M)
                  for cam, img in zip(cameras, images, strict=True) if img is not None]
         views = [v for v in views if v.ok]
         if len(views) < 2:
             continue
-        dirs = cap_directions(g, CAP_RAD, COARSE_RAD)
-        dirs = dirs[dirs[:, 2] > 0.0]  # a shank runs up from the ankle (no handstands here)
-        if len(dirs) == 0:
+        g = guesses[leg]
+        searches = [(np.array([0.0, 0.0, 1.0]), CAP_RAD)]
+        if np.all(np.isfinite(g)) and np.linalg.norm(g) > 0:
+            searches.insert(0, (g / np.linalg.norm(g), GUESS_CAP_RAD))
+        best = None
+        for centre, cap in searches:
+            dirs = cap_directions(centre, cap, COARSE_RAD)
+            dirs = dirs[dirs[:, 2] > 0.0]  # a shank runs up from the ankle (no handstands here)
+            if len(dirs) == 0:
+                continue
+            sc = _scores(views, cuff, dirs, s)
+            best = dirs[int(np.argmax(sc))]
+            if sc.max() >= MIN_SCORE:
+                break
+        if best is None:
             continue
-        sc = _scores(views, cuff, dirs, s)
-        best = dirs[int(np.argmax(sc))]
         fine = cap_directions(best, 1.5 * COARSE_RAD, FINE_RAD)
         sf = _scores(views, cuff, fine, s)
         # the centre of the directions near the best score: the plateau's middle, not
