@@ -1278,18 +1278,25 @@ def fit_leg_split(rows: np.ndarray, dims: BodyDims, config: PoseConfig, iters: i
     rows : (N, 7) ``(limb, ax, ay, az, ux, uy, uz)``: a leg (2 left, 3 right), its ankle
         goal (m) and its measured shank direction (unit, ankle → knee), in the body frame
         relative to the pelvis the samples were solved with (``dims``'s).
-    The knee lies at ``ankle + shank · u``, and the thigh's length from the hip: so
-    ``|ankle + k shank u - hip(up)| = k thigh``, with ``hip(up) = (0, ±hip_half_width,
-    up)`` (the pelvis raised by ``up``) and the legs scaled by ``k``. Straight legs fix
-    only ``up - (k - 1)(thigh + shank)``, the hip's height against the legs' reach, which
-    is what the knees' bend follows; bent knees separate the two only to second order (a
-    hip 5 cm higher on legs 6 % longer changes the residuals by 5 mm), so a change of both
-    together is split by the priors. Priors of sd ``config.fit_sigma_m`` on ``up`` and on
-    ``(k - 1)(thigh + shank)``; residuals weigh as in :func:`fit_reach_sphere` (the
-    session as one observation of 2 cm), with Huber weights beyond 3 cm (a shank
-    measured on the other leg's trousers). (A prior tying the two through the measured
-    stature did worse: the ankle's height and the head's above the neck are the
-    prior's too, and skeletons differ there.)
+    With ``hip(up) = (0, ±hip_half_width, up)`` (the pelvis raised by ``up``) and the legs
+    scaled by ``k``, the triangle hip-knee-ankle of sides ``k thigh``, ``k shank`` and
+    ``D = |hip(up) - ankle|`` puts the shank at an angle β from the ankle → hip line,
+    towards the front (knees bend forwards); the measured shank's angle from that line,
+    *signed*, in the plane of the line and the body's forward axis, should match it. (The
+    signed angle in that plane, not the knee's distance from the hip: a measured direction's
+    noise, lateral or not, lengthens ``|ankle + shank u - hip|`` on average, which read
+    as bent knees on straight legs, and its lateral part says nothing of the bend.) A leg
+    the model cannot stretch as far as D continues to negative angles, so that the fit
+    sees which way to go. Straight legs fix only ``up - (k - 1)(thigh + shank)``, the hip's
+    height against the legs' reach, which is what the knees' bend follows; bent knees
+    separate the two only to second order (a hip 5 cm higher on legs 6 % longer changes
+    the residuals by millimetres), so a change of both together is split by the priors.
+    Priors of sd ``config.fit_sigma_m`` on ``up`` and on ``(k - 1)(thigh + shank)``;
+    residuals (the angle times the shank: the knee's displacement, m) weigh as in
+    :func:`fit_reach_sphere` (the session as one observation of 2 cm), with Huber weights
+    beyond 4 cm (a shank measured on the other leg's trousers). (A prior tying the two
+    through the measured stature did worse: the ankle's height and the head's above the
+    neck are the prior's too, and skeletons differ there.)
     Returns ``(up, k)``, m and a ratio, clamped to ±0.15 neck_height and 0.85-1.15.
     """
     rows = np.asarray(rows, dtype=np.float64)
@@ -1300,14 +1307,23 @@ def fit_leg_split(rows: np.ndarray, dims: BodyDims, config: PoseConfig, iters: i
     l1, l2 = dims.thigh, dims.shank
     l0 = l1 + l2
     hip = np.array([0.0, dims.hip_half_width, 0.0])
-    scale, huber = 0.02, 0.03
+    scale, huber = 0.02, 0.04
     sig = config.fit_sigma_m
+    forward = np.array([1.0, 0.0, 0.0])
 
     def residuals(x):
         up, k = x
-        knee = ankle + (k * l2) * u
-        r = np.linalg.norm(knee - (hip + np.array([0.0, 0.0, up])), axis=1) - k * l1
-        return r, np.array([up, (k - 1.0) * l0]) / sig
+        to_hip = hip + np.array([0.0, 0.0, up]) - ankle
+        dist = np.maximum(np.linalg.norm(to_hip, axis=1), 1e-9)
+        d = to_hip / dist[:, None]
+        f = forward - d[:, :1] * d  # the forward axis made perpendicular to the line
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
+        measured = np.arctan2(np.sum(u * f, axis=1), np.sum(u * d, axis=1))
+        a, b = k * l1, k * l2
+        c = (b * b + dist * dist - a * a) / (2.0 * b * dist)  # cos of the angle at the ankle
+        # arccos, continued past a straight leg (c > 1) as the same square root, negative
+        model = np.where(c <= 1.0, np.arccos(np.clip(c, -1.0, 1.0)), -np.sqrt(2.0 * np.maximum(c - 1.0, 0.0)))
+        return (measured - model) * l2, np.array([up, (k - 1.0) * l0]) / sig
 
     x = np.array([0.0, 1.0])
     for _ in range(iters):
