@@ -199,6 +199,25 @@ def file_measured(used: dict, est) -> dict:
     return out
 
 
+def continuity_relabels(b3: list) -> list[tuple[str, int, int]]:
+    """``(pair, first, stop)``: the runs of frames whose hands' or feet's labels
+    (stages/label_continuity.py) to exchange, given the kept 3-D blobs of every frame."""
+    from blobmocap.stages.associate import PAIR_ROWS  # noqa: PLC0415
+    from blobmocap.stages.label_continuity import continuous_labels  # noqa: PLC0415
+
+    out = []
+    if not b3:
+        return out
+    xyz = np.stack([b.xyz for b in b3])
+    views = np.stack([b.views for b in b3])
+    for pair in ("hands", "feet"):
+        (i, j), _ = PAIR_ROWS[pair]
+        swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0))
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))
+        out.extend((pair, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]))
+    return out
+
+
 def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
     """Run the method on every frame of session ``root``; write ``root/output/``."""
     from tqdm import tqdm  # noqa: PLC0415
@@ -300,6 +319,9 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
+        # the labels that keep each pair's path continuous (short swaps a ghost left)
+        for pair, first, stop in continuity_relabels(perception.b3):
+            perception.relabel(pair, first, stop)
         if perception.relabelled:
             perception.rewrite()
             for pair, first, last in perception.relabelled:
