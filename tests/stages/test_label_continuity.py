@@ -61,3 +61,91 @@ def test_a_swap_to_the_end_of_the_session_is_undone_too():
 def test_too_few_fused_frames_change_nothing():
     left, right = paths(3)
     assert not continuous_labels(left, right, np.array([True, False, False])).any()
+
+
+# ---------------------------------------------------------------- the session's side check
+from blobmocap.stages.label_continuity import side_relabels  # noqa: E402
+
+
+def hands_apart(n: int = 90):
+    """Hands 40 cm apart sideways, the subject facing +x (its left is +y)."""
+    t = np.arange(n) / 30.0
+    left = np.stack([0.1 * np.sin(t), 0.2 + 0.02 * np.sin(3 * t), np.full(n, 1.5)], axis=1)
+    right = np.stack([0.1 * np.cos(t), -0.2 + 0.02 * np.cos(3 * t), np.full(n, 1.5)], axis=1)
+    forward = np.tile([1.0, 0.0, 0.0], (n, 1))
+    return left, right, forward
+
+
+def test_a_pair_labelled_the_wrong_way_round_all_session_is_exchanged():
+    left, right, forward = hands_apart()
+    runs = side_relabels(right, left, np.ones(90, bool), forward, np.zeros(90, bool))
+    assert runs == [(0, 90)]
+
+
+def test_only_the_stretch_between_label_events_that_is_wrong():
+    left, right, forward = hands_apart()
+    a, b = left.copy(), right.copy()
+    a[40:], b[40:] = right[40:], left[40:]  # relabelled (wrongly) from the facing on frame 40
+    events = np.zeros(90, bool)
+    events[40] = True
+    assert side_relabels(a, b, np.ones(90, bool), forward, events) == [(40, 90)]
+
+
+def test_right_labels_a_wrong_heading_for_a_while_or_close_hands_are_left_alone():
+    left, right, forward = hands_apart()
+    assert side_relabels(left, right, np.ones(90, bool), forward, np.zeros(90, bool)) == []
+    # the heading turned round on the first 20 frames (a pose stage's start): a minority
+    flipped = forward.copy()
+    flipped[:20] *= -1
+    assert side_relabels(left, right, np.ones(90, bool), flipped, np.zeros(90, bool)) == []
+    # hands together (clasped, crossing): under 10 cm apart sideways, no votes
+    close = left.copy()
+    close[:, 1] = right[:, 1] - 0.05
+    assert side_relabels(close, right, np.ones(90, bool), forward, np.zeros(90, bool)) == []
+    # a short stretch (under 10 voting frames) is not enough
+    a, b = left.copy(), right.copy()
+    a[:8], b[:8] = right[:8], left[:8]
+    events = np.zeros(90, bool)
+    events[8] = True
+    assert side_relabels(a, b, np.ones(90, bool), forward, events) == []
+
+
+def test_unknown_headings_and_unfused_frames_do_not_vote():
+    left, right, forward = hands_apart()
+    unknown = np.full_like(forward, np.nan)
+    assert side_relabels(right, left, np.ones(90, bool), unknown, np.zeros(90, bool)) == []
+    assert side_relabels(right, left, np.zeros(90, bool), forward, np.zeros(90, bool)) == []
+
+
+def test_the_hands_rule_spares_arms_crossed_in_front():
+    from blobmocap.stages.label_continuity import misplaced_hands
+
+    left, right, forward = hands_apart()
+    torso = np.tile([0.0, 0.0, 1.2], (90, 1))
+    assert np.all(misplaced_hands(left, right, torso, forward, 0.1, 0.1) == -1)  # exchanged, they would be
+    assert np.all(misplaced_hands(right, left, torso, forward, 0.1, 0.1) == 1)
+    # crossed arms: each hand 20 cm over on the other side, but 30 cm in front: neither
+    crossed_l, crossed_r = right.copy(), left.copy()
+    crossed_l[:, 0] += 0.3
+    crossed_r[:, 0] += 0.3
+    assert np.all(misplaced_hands(crossed_l, crossed_r, torso, forward, 0.1, 0.1) == 0)
+
+
+def test_a_continuity_jump_is_resolved_by_the_sides():
+    # a ghost swapped the labels on frames 30-35; the association had them right again
+    # from 36, but the paths jump at 36 as much as at 30: the sides say which run is wrong
+    from blobmocap.stages.label_continuity import misplaced_hands
+
+    left, right, forward = hands_apart()
+    a, b = exchanged(left, right, slice(30, 36))
+    torso = np.tile([0.0, 0.0, 1.2], (90, 1))
+    wrong = misplaced_hands(a, b, torso, forward, 0.1, 0.1)
+    swap = continuous_labels(a, b, np.ones(90, bool), wrong=wrong)
+    assert np.flatnonzero(swap).tolist() == list(range(30, 36))
+
+
+def test_runs_longer_than_max_run_are_left_alone():
+    left, right = paths()
+    a, b = exchanged(left, right, slice(20, 40))
+    assert np.flatnonzero(continuous_labels(a, b, np.ones(60, bool))).tolist() == list(range(20, 40))
+    assert not continuous_labels(a, b, np.ones(60, bool), max_run=15).any()

@@ -199,11 +199,76 @@ def file_measured(used: dict, est) -> dict:
     return out
 
 
-def continuity_relabels(b3: list) -> list[tuple[str, int, int]]:
+#: m (1.70 m subject): hands this far apart sideways are not crossed arms, so the
+#: session's side check (side_check_relabels) may count them
+HANDS_APART_M = 0.40
+
+#: The association's flags that label a pair afresh (stages/associate.py): the session's
+#: side check (label_continuity.side_relabels) judges the stretches between them.
+LABEL_EVENTS = ("init", "init-unsure", "init-side", "flip", "one-tracked")
+
+
+def side_check_relabels(b3: list, headings: np.ndarray | None, events: dict,
+                        stature_m: float) -> list[tuple[str, int, int]]:
+    """``(pair, first, stop)``: the stretches whose hands or feet are labelled the wrong
+    way round by the pose stage's headings over the session (label_continuity.side_relabels);
+    ``events``: per pair the frames the association labelled it afresh."""
+    from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
+    from blobmocap.stages.label_continuity import side_relabels  # noqa: PLC0415
+
+    if not b3 or headings is None or len(headings) != len(b3):
+        return []
+    xyz = np.stack([b.xyz for b in b3])
+    views = np.stack([b.views for b in b3])
+    scale = stature_m / 1.70  # the association's distances are for a 1.70 m subject
+    # feet: the association's own "clearly on the wrong side"; hands: farther apart than
+    # crossed arms put them (folded arms 20-30 cm, hands at the other shoulders 30-35)
+    clear = {"feet": AssociateConfig().flip_lateral_m * scale, "hands": HANDS_APART_M * scale}
+    out = []
+    for pair in ("hands", "feet"):
+        (i, j), _ = PAIR_ROWS[pair]
+        marks = np.zeros(len(b3), dtype=bool)
+        marks[sorted(events.get(pair, ()))] = True
+        fused = (views[:, i] > 0) & (views[:, j] > 0)
+        runs = side_relabels(xyz[:, i], xyz[:, j], fused, headings, marks, clear_m=clear[pair])
+        out.extend((pair, a, b) for a, b in runs)
+    return out
+
+
+def _rewrite_limb_files(out: Path, shanks: list, reach: list) -> None:
+    """shank_axis.csv and hand_reach.csv again from the kept (relabelled) rows, each to a
+    temporary file first and then in its place (a kill leaves the old file whole)."""
+    import os  # noqa: PLC0415
+
+    from blobmocap.io.csvio import CsvWriter  # noqa: PLC0415
+    from blobmocap.stages.shank_axis import SHANK_COLUMNS  # noqa: PLC0415
+
+    with CsvWriter(out / ".shank_axis.csv.tmp", list(SHANK_COLUMNS), precision=6) as w:
+        for f, rows in enumerate(shanks):
+            for leg, row in enumerate(rows):
+                if np.isfinite(row[0]):
+                    w.write([f, ("left_leg", "right_leg")[leg], *row])
+    with CsvWriter(out / ".hand_reach.csv.tmp", ["frame", "hand", "reach_m"]) as w:
+        for f, rows in enumerate(reach):
+            for k, r in enumerate(rows):
+                if np.isfinite(r):
+                    w.write([f, ("left_hand", "right_hand")[k], r])
+    os.replace(out / ".shank_axis.csv.tmp", out / "shank_axis.csv")
+    os.replace(out / ".hand_reach.csv.tmp", out / "hand_reach.csv")
+
+
+#: s: the longest run of frames the continuity pass exchanges (stages/label_continuity.py)
+CONTINUITY_MAX_S = 0.5
+
+
+def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m: float = 1.70,
+                        fps: float = 30.0) -> list[tuple[str, int, int]]:
     """``(pair, first, stop)``: the runs of frames whose hands' or feet's labels
-    (stages/label_continuity.py) to exchange, given the kept 3-D blobs of every frame."""
-    from blobmocap.stages.associate import PAIR_ROWS  # noqa: PLC0415
-    from blobmocap.stages.label_continuity import continuous_labels  # noqa: PLC0415
+    (stages/label_continuity.py) to exchange, given the kept 3-D blobs of every frame:
+    the paths continuous, and with ``headings`` (the pose stage's, (F, 3)) the hands
+    where they can be."""
+    from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
+    from blobmocap.stages.label_continuity import continuous_labels, misplaced_hands  # noqa: PLC0415
 
     out = []
     if not b3:
@@ -212,7 +277,14 @@ def continuity_relabels(b3: list) -> list[tuple[str, int, int]]:
     views = np.stack([b.views for b in b3])
     for pair in ("hands", "feet"):
         (i, j), _ = PAIR_ROWS[pair]
-        swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0))
+        wrong = None
+        if pair == "hands" and headings is not None and len(headings) == len(b3):
+            torso = np.where((views[:, BLOB_INDEX["torso"]] > 0)[:, None], xyz[:, BLOB_INDEX["torso"]], np.nan)
+            cfg, scale = AssociateConfig(), stature_m / 1.70
+            wrong = misplaced_hands(xyz[:, i], xyz[:, j], torso, headings, cfg.hand_cross_m * scale,
+                                    cfg.hand_front_m * scale)
+        swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0), wrong=wrong,
+                                 max_run=max(1, round(CONTINUITY_MAX_S * fps)))
         edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))
         out.extend((pair, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]))
     return out
@@ -261,6 +333,15 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         (out / "overlay").mkdir(exist_ok=True)
     overlays = [VideoWriter(out / "overlay" / f"{c.name}.mp4", fps) for c in rig] if cfg.overlay else []
     kept_rects, kept_slices, kept_axes, kept_shanks, kept_reach = [], [], [], [], []
+    label_events: dict[str, set] = {"hands": set(), "feet": set()}
+
+    def exchange(pair: str, first: int, stop: int) -> None:
+        """Relabel ``pair`` on frames first .. stop - 1: the perception's rows and the
+        per-leg / per-hand measurements of those frames."""
+        perception.relabel(pair, first, stop)
+        kept = kept_shanks if pair == "feet" else kept_reach
+        for k in range(max(first, 0), min(stop, len(kept))):
+            kept[k] = kept[k][::-1].copy()
     shank_guess = np.full((2, 3), np.nan)  # the previous frame's shanks: where to search
     shank_length = SHANK_FOLLOW * graph.pose.dims.shank
     no_slice, no_axis = np.full((len(rig), 4), np.nan), np.full(3, np.nan)
@@ -275,13 +356,16 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             per = graph.perceive(f, t_us, images)
             for fl in per.flags:
                 summary.count(fl.split(":")[0])
+                kind, _, what = fl.partition(":")
+                if kind in LABEL_EVENTS and what in label_events:
+                    label_events[what].add(f)
             b3 = per.blobs3d
             if np.all(b3.views == 0):
                 summary.count("frames_without_3d")
             perception.add(per)
             for pair, n in per.relabel:
                 # offline, the frames a side check found wrong are corrected too
-                perception.relabel(pair, f - n, f)
+                exchange(pair, f - n, f)
             # the shirt's width at shoulder level, for the shoulders' breadth, and the
             # trunk's axis from the shirt's silhouette, which tells the head's own lean
             # from the trunk's (every SLICE_EVERY_S is plenty for statistics over
@@ -319,31 +403,47 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
-        # the labels that keep each pair's path continuous (short swaps a ghost left)
-        for pair, first, stop in continuity_relabels(perception.b3):
-            perception.relabel(pair, first, stop)
-        if perception.relabelled:
-            perception.rewrite()
-            for pair, first, last in perception.relabelled:
-                summary.count(f"relabelled:{pair}", last - first + 1)
-                summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
         # blobs never found, the facing never measured, a given stature the head contradicts
         warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m)
-        kept_b3 = perception.b3
-        kept_hints = [cuff_hints(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
-        kept_blobs2d = perception.blobs2d
         pose_stage = graph.pose
-        # The subject's proportions, measured over the whole session (METHOD.md §5.2 asks
-        # for lengths from a height or from the data; offline we can use all of it).
-        if kept_b3:
+
+        def calibrate():
+            # The subject's proportions, measured over the whole session (METHOD.md §5.2
+            # asks for lengths from a height or from the data; offline we can use all of it).
+            hints = [cuff_hints(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
             est = pose_stage.calibrate(
-                np.stack([b.xyz for b in kept_b3]),
-                np.stack(kept_hints) if cfg.use_cuffs else None,
+                np.stack([b.xyz for b in perception.b3]),
+                np.stack(hints) if cfg.use_cuffs else None,
                 np.stack(kept_slices),
                 trunk_axes=np.stack(kept_axes),
                 shanks=np.stack(kept_shanks),
                 hand_reach=np.stack(kept_reach),
             )
+            return est, hints
+
+        if perception.b3:
+            est, kept_hints = calibrate()
+            # the session's side check, by the pose stage's headings over the session: a
+            # pair labelled the wrong way round for a whole stretch (then calibrated again)
+            wrong = side_check_relabels(perception.b3, pose_stage.headings, label_events, height)
+            for pair, first, stop in wrong:
+                exchange(pair, first, stop)
+            # then the labels that keep each pair's path continuous and the hands on their
+            # sides (short swaps a ghost or a merge left)
+            jumps = continuity_relabels(perception.b3, pose_stage.headings, height, fps)
+            for pair, first, stop in jumps:
+                exchange(pair, first, stop)
+            if wrong or jumps:
+                est, kept_hints = calibrate()
+        if perception.relabelled:
+            perception.rewrite()
+            _rewrite_limb_files(out, kept_shanks, kept_reach)
+            for pair, first, last in perception.relabelled:
+                summary.count(f"relabelled:{pair}", last - first + 1)
+                summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
+        kept_b3 = perception.b3
+        kept_blobs2d = perception.blobs2d
+        if kept_b3:
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             measured = measured_subject(est)
             if dict(overrides).get("fit_reach") is False:

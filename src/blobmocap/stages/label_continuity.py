@@ -17,25 +17,62 @@ exchanges. A run is exchanged only when that makes both paths shorter by more th
 switch cost of its frames: hands or feet that cross or touch, where both labellings move
 alike, keep the association's.
 
-Pure: arrays in, a boolean per frame out.
+:func:`side_relabels` is the session's side check: the labels against the body's sides
+by the pose stage's heading over whole stretches between the association's label events.
+
+Pure: arrays in, frames out.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SWITCH_COST_M", "continuous_labels"]
+__all__ = ["SIDE_CLEAR_M", "SIDE_COST_M", "SIDE_MIN_FRAMES", "SIDE_SHARE", "SWITCH_COST_M", "continuous_labels",
+           "misplaced_hands", "side_relabels"]
 
 #: m per exchanged frame: what a frame's exchange must save in path length
 SWITCH_COST_M = 0.05
+#: m per frame whose labelling puts a hand where it cannot be (continuous_labels' wrong)
+SIDE_COST_M = 0.10
+
+
+def misplaced_hands(left: np.ndarray, right: np.ndarray, torso: np.ndarray, forward: np.ndarray,
+                    cross_m: float, front_m: float) -> np.ndarray:
+    """(F,) int: +1 where the hands as labelled put one where it cannot be and exchanged
+    they would not, -1 the other way round, 0 neither (or no torso / heading). The
+    association's hands' rule (``Associate._misplaced``): a hand more than ``cross_m``
+    beyond the torso blob on the other side and less than ``front_m`` in front of it (the
+    arm would pass through the trunk; crossed arms reach across in front)."""
+    left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
+    torso, forward = np.asarray(torso, dtype=np.float64), np.asarray(forward, dtype=np.float64)
+    f0, f1 = forward[:, 0], forward[:, 1]
+
+    def bad(x, sign):  # sign +1: x labelled left; the subject's left = up x forward
+        r0, r1 = x[:, 0] - torso[:, 0], x[:, 1] - torso[:, 1]
+        with np.errstate(invalid="ignore"):
+            return (sign * (f0 * r1 - f1 * r0) < -cross_m) & (f0 * r0 + f1 * r1 < front_m)
+
+    as_labelled = bad(left, 1.0) | bad(right, -1.0)
+    as_swapped = bad(right, 1.0) | bad(left, -1.0)
+    return as_labelled.astype(np.int8) * ~as_swapped - as_swapped.astype(np.int8) * ~as_labelled
 
 
 def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
-                      switch_cost_m: float = SWITCH_COST_M) -> np.ndarray:
+                      switch_cost_m: float = SWITCH_COST_M, wrong: np.ndarray | None = None,
+                      side_cost_m: float = SIDE_COST_M, max_run: int | None = None) -> np.ndarray:
     """(F,) bool: the frames whose left and right labels to exchange.
 
     left, right : (F, 3) m, the pair's points as labelled (NaN = unknown).
     fused : (F,) bool, frames where both were fused from rays this frame.
+    wrong : (F,) int or None, per frame +1 where the labels put a point where it cannot
+        be and exchanged they would not (:func:`misplaced_hands`), -1 the other way round,
+        0 neither: that labelling costs ``side_cost_m`` more. Continuity alone cannot tell
+        which side of a jump is right (randomised seed-1 draw 19: a run of 6 frames swapped
+        by a ghost, continued for 22 more frames after the association had it right again);
+        the sides can.
+    max_run : frames or None: exchanged runs longer than this are left as they were (a
+        ghost's swap is short; a long stretch is the side checks' to judge: where the two
+        points move alike, continuity alone once carried a 6-frame swap on for 28 frames).
     Frames that are not ``fused`` follow the last fused frame before them (False before
     the first).
     """
@@ -49,17 +86,19 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         return out
     a, b = left[idx], right[idx]
     gap = np.diff(idx).astype(np.float64)
+    side = np.zeros(len(idx)) if wrong is None else np.asarray(wrong, dtype=np.float64)[idx]
+    unary = np.stack([side_cost_m * (side > 0), switch_cost_m + side_cost_m * (side < 0)], axis=1)
     # moves between consecutive fused frames, for (previous state, state): kept-kept,
     # kept-exchanged, exchanged-kept, exchanged-exchanged
     same = (np.linalg.norm(a[1:] - a[:-1], axis=1) + np.linalg.norm(b[1:] - b[:-1], axis=1)) / gap
     cross = (np.linalg.norm(b[1:] - a[:-1], axis=1) + np.linalg.norm(a[1:] - b[:-1], axis=1)) / gap
-    cost = np.array([0.0, switch_cost_m])
+    cost = unary[0].copy()
     back = np.zeros((len(idx) - 1, 2), dtype=np.int8)
     for k in range(len(idx) - 1):
         to_kept = (cost[0] + same[k], cost[1] + cross[k])
         to_swapped = (cost[0] + cross[k], cost[1] + same[k])
         back[k] = (int(to_kept[1] < to_kept[0]), int(to_swapped[1] < to_swapped[0]))
-        cost = np.array([min(to_kept), min(to_swapped) + switch_cost_m])
+        cost = np.array([min(to_kept), min(to_swapped)]) + unary[k + 1]
     state = int(cost[1] < cost[0])
     states = np.empty(len(idx), dtype=bool)
     states[-1] = bool(state)
@@ -70,4 +109,58 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
     # frames between fused ones follow the fused frame before them
     last = np.maximum.accumulate(np.where(ok, np.arange(n), -1))
     out = np.where(last >= 0, out[np.maximum(last, 0)], False)
+    if max_run is not None:
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], out.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a > max_run:
+                out[a:b] = False
+    return out
+
+
+#: :func:`side_relabels`: m, how far apart sideways a pair must be for a frame to vote; the
+#: share of voting frames that must find the labels on the wrong sides; the fewest such
+#: frames
+SIDE_CLEAR_M = 0.10
+SIDE_SHARE = 0.75
+SIDE_MIN_FRAMES = 10
+
+
+def side_relabels(left: np.ndarray, right: np.ndarray, fused: np.ndarray, forward: np.ndarray,
+                  events: np.ndarray, clear_m: float = SIDE_CLEAR_M, share: float = SIDE_SHARE,
+                  min_frames: int = SIDE_MIN_FRAMES) -> list[tuple[int, int]]:
+    """The runs ``(first, stop)`` of frames whose pair is labelled the wrong way round for
+    most of a stretch, by the body's sides over the whole session.
+
+    The association labels a pair from the facing when it starts (or loses) it, and then
+    keeps the labels by tracking; its side checks count a few frames against the feet's
+    facing. Where that facing was wrong when the labels were given (randomised draws of
+    seed 1: feet splayed 60° off the heading, the hands then labelled the wrong way round
+    and kept so for the whole session, 100 % swaps), nothing later undoes it. Offline the
+    pose stage's heading over the session is better (feet line, toes and time together):
+    between two of the association's label events (``events``: a frame the pair was
+    labelled afresh, or flipped), a stretch where at least ``share`` of the frames with
+    the pair ``clear_m`` apart sideways (and at least ``min_frames`` of them) have the
+    left one on the right is exchanged.
+
+    left, right : (F, 3) m, the pair as labelled; fused : (F,) bool, both fused from rays.
+    forward : (F, 3) unit horizontal headings (NaN = unknown).
+    events : (F,) bool, frames where the association labelled the pair afresh.
+    """
+    left = np.asarray(left, dtype=np.float64)
+    right = np.asarray(right, dtype=np.float64)
+    forward = np.asarray(forward, dtype=np.float64)
+    n = len(left)
+    # the subject's left: up x forward = (-f_y, f_x)
+    side = (left[:, 0] - right[:, 0]) * -forward[:, 1] + (left[:, 1] - right[:, 1]) * forward[:, 0]
+    ok = np.asarray(fused, dtype=bool) & np.isfinite(side)
+    wrong = ok & (side < -clear_m)
+    right_way = ok & (side > clear_m)
+    starts = [0, *np.flatnonzero(np.asarray(events, dtype=bool)).tolist(), n]
+    out = []
+    for a, b in zip(starts[:-1], starts[1:]):
+        if b <= a:
+            continue
+        w, r = int(wrong[a:b].sum()), int(right_way[a:b].sum())
+        if w >= min_frames and w >= share * (w + r):
+            out.append((a, b))
     return out

@@ -645,6 +645,12 @@ class PoseStage:
         self._est_frozen = not self.config.estimate_dims
 
     @property
+    def headings(self) -> np.ndarray | None:
+        """(F, 3) unit world headings of :meth:`calibrate`'s smoothed heading pass (NaN
+        rows where none), or None (no calibrate, or ``heading_smooth_s`` None)."""
+        return None if self._heading_plan is None else self._heading_plan.copy()
+
+    @property
     def estimate(self) -> SubjectEstimate:
         """The subject estimate in use (:class:`SubjectEstimate`)."""
         return self._estimate
