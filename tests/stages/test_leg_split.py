@@ -97,3 +97,10 @@ def test_calibrate_checks_the_shanks_shape():
     with pytest.raises(ValueError, match="shanks"):
         stage.calibrate(xyz, None, shanks=np.zeros((5, 3, 4)))
     assert dataclasses.asdict(stage.dims) == dataclasses.asdict(PRIOR)
+
+
+def test_legs_given_keep_their_length_and_only_the_hips_move():
+    cfg = PoseConfig.for_images(fit_shank_legs=False)
+    got_up, got_k = fit_leg_split(leg_rows(PRIOR, 0.04, 1.0), PRIOR, cfg)
+    assert got_k == pytest.approx(1.0, abs=1e-4)
+    assert got_up == pytest.approx(0.04, abs=0.01)

@@ -95,7 +95,8 @@ def subject_for_run(height_m: float, doc: dict | None) -> tuple:
     Returns (dims, pose_overrides, used): the BodyDims to open the graph with (the
     stature's prior with the file's thigh, shank, upper arm and forearm), the PoseConfig
     settings it fixes as GraphSettings.pose pairs (the arms: ``arm_half_span_m`` and no
-    reach fit; the legs are never fitted), and {quantity: entry} of what was used."""
+    reach fit; the legs: their length is not fitted to the shanks, ``fit_shank_legs``
+    False), and {quantity: entry} of what was used."""
     import dataclasses  # noqa: PLC0415
 
     from blobmocap.body.model import BodyDims  # noqa: PLC0415
@@ -112,4 +113,6 @@ def subject_for_run(height_m: float, doc: dict | None) -> tuple:
         overrides = (("fit_reach", False), ("arm_half_span_m", doc["half_span_m"]["value"]))
     elif "upper_arm_m" in used or "forearm_m" in used:
         overrides = (("fit_reach", False),)
+    if "thigh_m" in used or "shank_m" in used:
+        overrides += (("fit_shank_legs", False),)
     return dims, overrides, used

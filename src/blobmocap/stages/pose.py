@@ -290,6 +290,9 @@ class PoseConfig:
     #: hips' height below the head and the legs' length to the knees those shanks put at
     #: ankle + shank (:func:`fit_leg_split`)
     fit_shanks: bool = False
+    #: with ``fit_shanks``, the legs' length too (False: the hips' height only, the legs'
+    #: length as given, e.g. by SESSION/subject.toml)
+    fit_shank_legs: bool = True
     #: in [0, 1], how far a leg's swivel is pulled from the model's towards the one its
     #: measured shank gives (the knee at ankle + shank · u); 0 = off
     shank_swivel_weight: float = 0.0
@@ -1314,7 +1317,8 @@ def fit_leg_split(rows: np.ndarray, dims: BodyDims, config: PoseConfig, iters: i
     l0 = l1 + l2
     hip = np.array([0.0, dims.hip_half_width, 0.0])
     scale, huber = 0.02, 0.04
-    sig = config.fit_sigma_m
+    # the legs held at their length: a prior a thousand times tighter
+    sig = np.array([config.fit_sigma_m, config.fit_sigma_m if config.fit_shank_legs else 1e-3 * config.fit_sigma_m])
     forward = np.array([1.0, 0.0, 0.0])
 
     def residuals(x):
