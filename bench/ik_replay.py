@@ -169,55 +169,45 @@ def load_slices(path: Path, frames: np.ndarray) -> np.ndarray | None:
     return out
 
 
-def load_trunk_axes(path: Path, frames: np.ndarray) -> np.ndarray | None:
-    """(len(frames), 3) unit trunk axes of output/trunk_axis.csv, NaN where a frame has
-    none; None when the file is missing (a session processed before it)."""
+def _per_frame(path: Path, frames: np.ndarray, columns: tuple, by: str | None = None,
+               labels: tuple = ()) -> np.ndarray | None:
+    """Rows of a per-frame output CSV, (len(frames), [len(labels),] len(columns)): the
+    ``columns`` of each row, at its frame's index (and, with ``by``, at its label's index
+    in ``labels``), NaN where the file has none; None when the file is missing (a
+    session processed before the file existed)."""
     if not path.exists():
         return None
     import csv  # noqa: PLC0415
 
-    out = np.full((len(frames), 3), np.nan)
+    shape = (len(frames), len(labels), len(columns)) if by else (len(frames), len(columns))
+    out = np.full(shape, np.nan)
     where = {int(f): i for i, f in enumerate(frames)}
     with path.open(newline="", encoding="utf-8") as fh:
         for r in csv.DictReader(fh):
             i = where.get(int(r["frame"]))
             if i is not None:
-                out[i] = [float(r[k]) for k in ("ax", "ay", "az")]
+                row = [float(r[k]) for k in columns]
+                if by:
+                    out[i, labels.index(r[by])] = row
+                else:
+                    out[i] = row
     return out
+
+
+def load_trunk_axes(path: Path, frames: np.ndarray) -> np.ndarray | None:
+    """(len(frames), 3) unit trunk axes of output/trunk_axis.csv (see :func:`_per_frame`)."""
+    return _per_frame(path, frames, ("ax", "ay", "az"))
 
 
 def load_shanks(path: Path, frames: np.ndarray) -> np.ndarray | None:
-    """(len(frames), 2, 4) rows (ux, uy, uz, score) of output/shank_axis.csv per leg, NaN
-    where a frame/leg has none; None when the file is missing (a session processed before it)."""
-    if not path.exists():
-        return None
-    import csv  # noqa: PLC0415
-
-    out = np.full((len(frames), 2, 4), np.nan)
-    where = {int(f): i for i, f in enumerate(frames)}
-    with path.open(newline="", encoding="utf-8") as fh:
-        for r in csv.DictReader(fh):
-            i = where.get(int(r["frame"]))
-            if i is not None:
-                out[i, ("left_leg", "right_leg").index(r["leg"])] = [float(r[k]) for k in ("ux", "uy", "uz", "score")]
-    return out
+    """(len(frames), 2, 4) rows (ux, uy, uz, score) of output/shank_axis.csv per leg."""
+    return _per_frame(path, frames, ("ux", "uy", "uz", "score"), "leg", ("left_leg", "right_leg"))
 
 
 def load_hand_reach(path: Path, frames: np.ndarray) -> np.ndarray | None:
-    """(len(frames), 2) m of output/hand_reach.csv per hand, NaN where a frame/hand has
-    none; None when the file is missing (a session processed before it)."""
-    if not path.exists():
-        return None
-    import csv  # noqa: PLC0415
-
-    out = np.full((len(frames), 2), np.nan)
-    where = {int(f): i for i, f in enumerate(frames)}
-    with path.open(newline="", encoding="utf-8") as fh:
-        for r in csv.DictReader(fh):
-            i = where.get(int(r["frame"]))
-            if i is not None:
-                out[i, ("left_hand", "right_hand").index(r["hand"])] = float(r["reach_m"])
-    return out
+    """(len(frames), 2) m of output/hand_reach.csv per hand."""
+    out = _per_frame(path, frames, ("reach_m",), "hand", ("left_hand", "right_hand"))
+    return None if out is None else out[..., 0]
 
 
 def load_session(root: Path, args) -> Session:
