@@ -149,3 +149,20 @@ def test_runs_longer_than_max_run_are_left_alone():
     a, b = exchanged(left, right, slice(20, 40))
     assert np.flatnonzero(continuous_labels(a, b, np.ones(60, bool))).tolist() == list(range(20, 40))
     assert not continuous_labels(a, b, np.ones(60, bool), max_run=15).any()
+
+
+def test_a_long_run_is_exchanged_when_the_sides_say_so():
+    # hands raised in front of the face (no misplaced-rule votes), swapped by tracking
+    # where they met on frame 20 and kept so: far apart sideways the sides tell
+    from blobmocap.stages.label_continuity import misplaced_hands
+
+    left, right, forward = hands_apart()
+    left[:, 0] += 0.3
+    right[:, 0] += 0.3  # 30 cm in front
+    a, b = exchanged(left, right, slice(20, 90))
+    torso = np.tile([0.0, 0.0, 1.2], (90, 1))
+    assert np.all(misplaced_hands(a, b, torso, forward, 0.1, 0.1)[20:] == 0)
+    wrong = misplaced_hands(a, b, torso, forward, 0.1, 0.1, apart_m=0.3)
+    assert np.all(wrong[20:] == 1) and np.all(wrong[:20] == -1)
+    swap = continuous_labels(a, b, np.ones(90, bool), wrong=wrong, max_run=15)
+    assert np.flatnonzero(swap).tolist() == list(range(20, 90))

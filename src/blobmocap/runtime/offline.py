@@ -282,7 +282,7 @@ def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m:
             torso = np.where((views[:, BLOB_INDEX["torso"]] > 0)[:, None], xyz[:, BLOB_INDEX["torso"]], np.nan)
             cfg, scale = AssociateConfig(), stature_m / 1.70
             wrong = misplaced_hands(xyz[:, i], xyz[:, j], torso, headings, cfg.hand_cross_m * scale,
-                                    cfg.hand_front_m * scale)
+                                    cfg.hand_front_m * scale, HANDS_APART_M * scale)
         swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0), wrong=wrong,
                                  max_run=max(1, round(CONTINUITY_MAX_S * fps)))
         edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))

@@ -37,12 +37,14 @@ SIDE_COST_M = 0.10
 
 
 def misplaced_hands(left: np.ndarray, right: np.ndarray, torso: np.ndarray, forward: np.ndarray,
-                    cross_m: float, front_m: float) -> np.ndarray:
+                    cross_m: float, front_m: float, apart_m: float | None = None) -> np.ndarray:
     """(F,) int: +1 where the hands as labelled put one where it cannot be and exchanged
     they would not, -1 the other way round, 0 neither (or no torso / heading). The
     association's hands' rule (``Associate._misplaced``): a hand more than ``cross_m``
     beyond the torso blob on the other side and less than ``front_m`` in front of it (the
-    arm would pass through the trunk; crossed arms reach across in front)."""
+    arm would pass through the trunk; crossed arms reach across in front); with
+    ``apart_m``, also the hands more than that apart sideways with the left one on the
+    right, wherever they are (crossed arms do not put them that far apart)."""
     left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
     torso, forward = np.asarray(torso, dtype=np.float64), np.asarray(forward, dtype=np.float64)
     f0, f1 = forward[:, 0], forward[:, 1]
@@ -54,6 +56,11 @@ def misplaced_hands(left: np.ndarray, right: np.ndarray, torso: np.ndarray, forw
 
     as_labelled = bad(left, 1.0) | bad(right, -1.0)
     as_swapped = bad(right, 1.0) | bad(left, -1.0)
+    if apart_m is not None:
+        side = (left[:, 0] - right[:, 0]) * -f1 + (left[:, 1] - right[:, 1]) * f0
+        with np.errstate(invalid="ignore"):
+            as_labelled |= side < -apart_m
+            as_swapped |= side > apart_m
     return as_labelled.astype(np.int8) * ~as_swapped - as_swapped.astype(np.int8) * ~as_labelled
 
 
@@ -71,8 +78,9 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         by a ghost, continued for 22 more frames after the association had it right again);
         the sides can.
     max_run : frames or None: exchanged runs longer than this are left as they were (a
-        ghost's swap is short; a long stretch is the side checks' to judge: where the two
-        points move alike, continuity alone once carried a 6-frame swap on for 28 frames).
+        ghost's swap is short: where the two points move alike, continuity alone once
+        carried a 6-frame swap on for 28 frames), unless ``wrong`` says so of at least
+        ``SIDE_MIN_FRAMES`` of its frames and ``SIDE_SHARE`` of those it says anything of.
     Frames that are not ``fused`` follow the last fused frame before them (False before
     the first).
     """
@@ -110,9 +118,11 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
     last = np.maximum.accumulate(np.where(ok, np.arange(n), -1))
     out = np.where(last >= 0, out[np.maximum(last, 0)], False)
     if max_run is not None:
+        votes = np.zeros(n) if wrong is None else np.where(ok, np.asarray(wrong, dtype=np.float64), 0.0)
         edges = np.flatnonzero(np.diff(np.concatenate([[0], out.astype(np.int8), [0]])))
         for a, b in zip(edges[::2], edges[1::2]):
-            if b - a > max_run:
+            w, r = int(np.sum(votes[a:b] > 0)), int(np.sum(votes[a:b] < 0))
+            if b - a > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
                 out[a:b] = False
     return out
 
