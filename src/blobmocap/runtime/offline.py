@@ -203,6 +203,9 @@ def file_measured(used: dict, est) -> dict:
 #: session's side check (side_check_relabels) may count them
 HANDS_APART_M = 0.40
 
+#: Rounds of the session's label checks, each on the headings of the labels before it
+LABEL_ROUNDS = 3
+
 #: The association's flags that label a pair afresh (stages/associate.py): the session's
 #: side check (label_continuity.side_relabels) judges the stretches between them.
 LABEL_EVENTS = ("init", "init-unsure", "init-side", "flip", "one-tracked")
@@ -423,17 +426,20 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
 
         if perception.b3:
             est, kept_hints = calibrate()
-            # the session's side check, by the pose stage's headings over the session: a
-            # pair labelled the wrong way round for a whole stretch (then calibrated again)
-            wrong = side_check_relabels(perception.b3, pose_stage.headings, label_events, height)
-            for pair, first, stop in wrong:
-                exchange(pair, first, stop)
-            # then the labels that keep each pair's path continuous and the hands on their
-            # sides (short swaps a ghost or a merge left)
-            jumps = continuity_relabels(perception.b3, pose_stage.headings, height, fps)
-            for pair, first, stop in jumps:
-                exchange(pair, first, stop)
-            if wrong or jumps:
+            for _ in range(LABEL_ROUNDS):
+                # the session's side check, by the pose stage's headings over the session:
+                # a pair labelled the wrong way round for a whole stretch
+                wrong = side_check_relabels(perception.b3, pose_stage.headings, label_events, height)
+                for pair, first, stop in wrong:
+                    exchange(pair, first, stop)
+                # then the labels that keep each pair's path continuous and the hands on
+                # their sides (short swaps a ghost or a merge left)
+                jumps = continuity_relabels(perception.b3, pose_stage.headings, height, fps)
+                for pair, first, stop in jumps:
+                    exchange(pair, first, stop)
+                if not (wrong or jumps):
+                    break
+                # the feet's labels feed the headings: calibrated again, and looked at again
                 est, kept_hints = calibrate()
         if perception.relabelled:
             perception.rewrite()
