@@ -15,7 +15,10 @@ of a labelling is the distance each labelled point moves from one such frame to 
 (per frame between them), plus ``switch_cost_m`` for every frame whose labels it
 exchanges. A run is exchanged only when that makes both paths shorter by more than the
 switch cost of its frames: hands or feet that cross or touch, where both labellings move
-alike, keep the association's.
+alike, keep the association's. The hands' side evidence (:func:`misplaced_hands`) adds a
+cost to each frame whose labelling puts a hand where it cannot be, and a run longer than
+``max_run`` is exchanged only where that evidence supports it: continuity alone cannot tell
+which side of a jump is right.
 
 :func:`side_relabels` is the session's side check: the labels against the body's sides
 by the pose stage's heading over whole stretches between the association's label events.

@@ -77,9 +77,15 @@ the shoulders' height and the arm. Online it estimates
 over its first ``estimate_s`` seconds (cheap statistics every ``estimate_every_s``,
 the arm fit every 4th time; ~2-3 ms on those frames) and then keeps the result;
 offline, :meth:`PoseStage.calibrate` runs two passes over the whole session first so
-that every frame is solved with the final estimate. Legs keep the prior's lengths: the
-hips' height and the leg length trade off against each other on straight-leg frames,
-and fitting them did not help (``bench/ik_replay.py``).
+that every frame is solved with the final estimate. The legs: the hips' height and the
+leg length trade off against each other on straight-leg frames, so the wrists'-reach kind
+of fit does not measure them (``fit_legs``, off); offline, given the shanks' directions
+seen in the trousers (``calibrate(..., shanks)``, :mod:`blobmocap.stages.shank_axis`), the
+hips' height against the legs' reach is fitted to the knees those put at ankle + shank
+(:func:`fit_leg_split`, ``fit_shanks``), and each knee's swivel turns towards its shank
+(``shank_swivel_weight``). Where the hand blob sits on the hand comes, offline, from how
+far the skin reaches beyond it (``hand_blob_from_reach``); the ankle cuffs' offset from
+their height on planted feet (``leg_offset_from_floor``, online too).
 
 Durations are settings in seconds (``*_s``); :meth:`PoseStage.open` turns them into frames
 of the session's rate (``fps``): the online and offline paths count frames, since
@@ -422,6 +428,10 @@ class PoseConfig:
 #: the values set before measuring: CMU 131_02's head thrust (the four clips 4.26 -> 3.98
 #: cm at seed 0); deadbands of 0.2 and 0.25 give 4.01 and 4.05 there, the held-out sets
 #: within 0.03 cm either way (docs/accuracy-notes.md, "The head's lean changing during a session").
+#: ``fit_shanks``, ``shank_swivel_weight`` 0.5, ``hand_blob_from_reach`` and
+#: ``leg_offset_from_floor``: measurements in place of the prior, chosen on the randomised
+#: draws and checked on two more sets of them, the four clips and the held-out ones
+#: (docs/accuracy-notes.md, "The knees, the wrists and the ankles measured").
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
