@@ -166,3 +166,22 @@ def test_a_long_run_is_exchanged_when_the_sides_say_so():
     assert np.all(wrong[20:] == 1) and np.all(wrong[:20] == -1)
     swap = continuous_labels(a, b, np.ones(90, bool), wrong=wrong, max_run=15)
     assert np.flatnonzero(swap).tolist() == list(range(20, 90))
+
+
+def test_a_point_fused_alone_under_the_other_label_is_found():
+    from blobmocap.stages.label_continuity import lone_point_runs
+
+    left, right = paths()
+    fl, fr = np.ones(60, bool), np.ones(60, bool)
+    # frames 20-34: the left one lost (held where it was), the right one seen but labelled left
+    a, b = left.copy(), right.copy()
+    a[20:35] = right[20:35]
+    b[20:35] = right[19]  # the right label held
+    fl[20:35], fr[20:35] = True, False
+    assert lone_point_runs(a, b, fl, fr) == [(20, 35)]
+    # the right one seen and labelled right while the left is held: nothing to do
+    a2, b2 = left.copy(), right.copy()
+    a2[20:35] = left[19]
+    fl2, fr2 = np.ones(60, bool), np.ones(60, bool)
+    fl2[20:35] = False
+    assert lone_point_runs(a2, b2, fl2, fr2) == []

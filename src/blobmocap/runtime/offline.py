@@ -271,7 +271,7 @@ def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m:
     the paths continuous, and with ``headings`` (the pose stage's, (F, 3)) the hands
     where they can be."""
     from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
-    from blobmocap.stages.label_continuity import continuous_labels, misplaced_hands  # noqa: PLC0415
+    from blobmocap.stages.label_continuity import continuous_labels, lone_point_runs, misplaced_hands  # noqa: PLC0415
 
     out = []
     if not b3:
@@ -288,6 +288,12 @@ def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m:
                                     cfg.hand_front_m * scale, HANDS_APART_M * scale)
         swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0), wrong=wrong,
                                  max_run=max(1, round(CONTINUITY_MAX_S * fps)))
+        # then, on those labels, a point fused alone under the other's label (the other held)
+        s = swap[:, None]
+        li, lj = np.where(s, xyz[:, j], xyz[:, i]), np.where(s, xyz[:, i], xyz[:, j])
+        fi, fj = np.where(swap, views[:, j] > 0, views[:, i] > 0), np.where(swap, views[:, i] > 0, views[:, j] > 0)
+        for a, b in lone_point_runs(li, lj, fi, fj):
+            swap[a:b] = ~swap[a:b]
         edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))
         out.extend((pair, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]))
     return out

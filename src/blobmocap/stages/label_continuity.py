@@ -20,6 +20,9 @@ cost to each frame whose labelling puts a hand where it cannot be, and a run lon
 ``max_run`` is exchanged only where that evidence supports it: continuity alone cannot tell
 which side of a jump is right.
 
+:func:`lone_point_runs` does the same for a point fused alone (the other held): by where
+each label was fused last before the run and first after it.
+
 :func:`side_relabels` is the session's side check: the labels against the body's sides
 by the pose stage's heading over whole stretches between the association's label events.
 
@@ -30,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SIDE_CLEAR_M", "SIDE_COST_M", "SIDE_MIN_FRAMES", "SIDE_SHARE", "SWITCH_COST_M", "continuous_labels",
-           "misplaced_hands", "side_relabels"]
+__all__ = ["LONE_MARGIN_M", "SIDE_CLEAR_M", "SIDE_COST_M", "SIDE_MIN_FRAMES", "SIDE_SHARE", "SWITCH_COST_M",
+           "continuous_labels", "lone_point_runs", "misplaced_hands", "side_relabels"]
 
 #: m per exchanged frame: what a frame's exchange must save in path length
 SWITCH_COST_M = 0.05
@@ -176,4 +179,59 @@ def side_relabels(left: np.ndarray, right: np.ndarray, fused: np.ndarray, forwar
         w, r = int(wrong[a:b].sum()), int(right_way[a:b].sum())
         if w >= min_frames and w >= share * (w + r):
             out.append((a, b))
+    return out
+
+
+#: m: how much shorter a lone point's jumps must be under the other label for its run to
+#: be exchanged (:func:`lone_point_runs`)
+LONE_MARGIN_M = 0.10
+
+
+def lone_point_runs(left: np.ndarray, right: np.ndarray, fused_left: np.ndarray, fused_right: np.ndarray,
+                    margin_m: float = LONE_MARGIN_M) -> list[tuple[int, int]]:
+    """The runs ``(first, stop)`` where one point of a pair was fused alone (the other held)
+    under the wrong label, by where each label was fused last before the run and first
+    after it.
+
+    With one hand lost (held where it was last seen) the association labels the one it
+    sees by its prediction, or by the side of the torso it is on; a hand raised over the
+    head as the other was lost can take the lost one's label for the whole run (randomised
+    seed-1 draw 15: frames 45-59, the seen hand 1 cm from where the other label's path
+    resumes). The run's point should start near where its label was fused last and end
+    near where that label is fused next: the run is exchanged when the other label fits
+    both ends better by more than ``margin_m`` in all.
+    """
+    left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
+    fl, fr = np.asarray(fused_left, dtype=bool), np.asarray(fused_right, dtype=bool)
+    n = len(left)
+    alone = fl ^ fr
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], alone.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        own_left = fl[a:b]
+        if not (own_left.all() or not own_left.any()):
+            continue  # the lone point changes label inside the run: leave it
+        pts = left[a:b] if own_left[0] else right[a:b]
+        mine, other = (fl, fr) if own_left[0] else (fr, fl)
+        mine_xyz, other_xyz = (left, right) if own_left[0] else (right, left)
+
+        def last_before(mask):
+            k = np.flatnonzero(mask[:a])
+            return None if len(k) == 0 else k[-1]
+
+        def first_after(mask):
+            k = np.flatnonzero(mask[b:])
+            return None if len(k) == 0 else b + k[0]
+
+        keep = swap = 0.0
+        ends = 0
+        for f_mine, f_other, p in ((last_before(mine), last_before(other), pts[0]),
+                                   (first_after(mine), first_after(other), pts[-1])):
+            if f_mine is None or f_other is None:
+                continue
+            keep += float(np.linalg.norm(p - mine_xyz[f_mine]))
+            swap += float(np.linalg.norm(p - other_xyz[f_other]))
+            ends += 1
+        if ends and swap + margin_m < keep:
+            out.append((int(a), int(b)))
     return out
