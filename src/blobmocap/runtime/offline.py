@@ -42,6 +42,7 @@ from blobmocap.io.overlay import draw_overlay
 from blobmocap.io.summary import RunSummary
 from blobmocap.runtime.checks import warn_session
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
+from blobmocap.runtime.session_labels import LABEL_EVENTS, continuity_relabels, side_check_relabels
 from blobmocap.types import Perceived  # noqa: F401  (re-exported)
 
 __all__ = ["MEASURED", "SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs",
@@ -199,43 +200,8 @@ def file_measured(used: dict, est) -> dict:
     return out
 
 
-#: m (1.70 m subject): hands this far apart sideways are not crossed arms, so the
-#: session's side check (side_check_relabels) may count them
-HANDS_APART_M = 0.40
-
 #: Rounds of the session's label checks, each on the headings of the labels before it
 LABEL_ROUNDS = 3
-
-#: The association's flags that label a pair afresh (stages/associate.py): the session's
-#: side check (label_continuity.side_relabels) judges the stretches between them.
-LABEL_EVENTS = ("init", "init-unsure", "init-side", "flip", "one-tracked")
-
-
-def side_check_relabels(b3: list, headings: np.ndarray | None, events: dict,
-                        stature_m: float) -> list[tuple[str, int, int]]:
-    """``(pair, first, stop)``: the stretches whose hands or feet are labelled the wrong
-    way round by the pose stage's headings over the session (label_continuity.side_relabels);
-    ``events``: per pair the frames the association labelled it afresh."""
-    from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
-    from blobmocap.stages.label_continuity import side_relabels  # noqa: PLC0415
-
-    if not b3 or headings is None or len(headings) != len(b3):
-        return []
-    xyz = np.stack([b.xyz for b in b3])
-    views = np.stack([b.views for b in b3])
-    scale = stature_m / 1.70  # the association's distances are for a 1.70 m subject
-    # feet: the association's own "clearly on the wrong side"; hands: farther apart than
-    # crossed arms put them (folded arms 20-30 cm, hands at the other shoulders 30-35)
-    clear = {"feet": AssociateConfig().flip_lateral_m * scale, "hands": HANDS_APART_M * scale}
-    out = []
-    for pair in ("hands", "feet"):
-        (i, j), _ = PAIR_ROWS[pair]
-        marks = np.zeros(len(b3), dtype=bool)
-        marks[sorted(events.get(pair, ()))] = True
-        fused = (views[:, i] > 0) & (views[:, j] > 0)
-        runs = side_relabels(xyz[:, i], xyz[:, j], fused, headings, marks, clear_m=clear[pair])
-        out.extend((pair, a, b) for a, b in runs)
-    return out
 
 
 def _rewrite_limb_files(out: Path, shanks: list, reach: list) -> None:
@@ -258,45 +224,6 @@ def _rewrite_limb_files(out: Path, shanks: list, reach: list) -> None:
                     w.write([f, ("left_hand", "right_hand")[k], r])
     os.replace(out / ".shank_axis.csv.tmp", out / "shank_axis.csv")
     os.replace(out / ".hand_reach.csv.tmp", out / "hand_reach.csv")
-
-
-#: s: the longest run of frames the continuity pass exchanges (stages/label_continuity.py)
-CONTINUITY_MAX_S = 0.5
-
-
-def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m: float = 1.70,
-                        fps: float = 30.0) -> list[tuple[str, int, int]]:
-    """``(pair, first, stop)``: the runs of frames whose hands' or feet's labels
-    (stages/label_continuity.py) to exchange, given the kept 3-D blobs of every frame:
-    the paths continuous, and with ``headings`` (the pose stage's, (F, 3)) the hands
-    where they can be."""
-    from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
-    from blobmocap.stages.label_continuity import continuous_labels, lone_point_runs, misplaced_hands  # noqa: PLC0415
-
-    out = []
-    if not b3:
-        return out
-    xyz = np.stack([b.xyz for b in b3])
-    views = np.stack([b.views for b in b3])
-    for pair in ("hands", "feet"):
-        (i, j), _ = PAIR_ROWS[pair]
-        wrong = None
-        if pair == "hands" and headings is not None and len(headings) == len(b3):
-            torso = np.where((views[:, BLOB_INDEX["torso"]] > 0)[:, None], xyz[:, BLOB_INDEX["torso"]], np.nan)
-            cfg, scale = AssociateConfig(), stature_m / 1.70
-            wrong = misplaced_hands(xyz[:, i], xyz[:, j], torso, headings, cfg.hand_cross_m * scale,
-                                    cfg.hand_front_m * scale, HANDS_APART_M * scale)
-        swap = continuous_labels(xyz[:, i], xyz[:, j], (views[:, i] > 0) & (views[:, j] > 0), wrong=wrong,
-                                 max_run=max(1, round(CONTINUITY_MAX_S * fps)))
-        # then, on those labels, a point fused alone under the other's label (the other held)
-        s = swap[:, None]
-        li, lj = np.where(s, xyz[:, j], xyz[:, i]), np.where(s, xyz[:, i], xyz[:, j])
-        fi, fj = np.where(swap, views[:, j] > 0, views[:, i] > 0), np.where(swap, views[:, i] > 0, views[:, j] > 0)
-        for a, b in lone_point_runs(li, lj, fi, fj):
-            swap[a:b] = ~swap[a:b]
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))
-        out.extend((pair, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]))
-    return out
 
 
 def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSummary:
