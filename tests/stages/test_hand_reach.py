@@ -14,30 +14,22 @@ import math
 import cv2
 import numpy as np
 
-from blobmocap.conventions import COLOR_CLASSES
-from blobmocap.geometry.camera import Camera, look_at
+from blobmocap.geometry.camera import Camera
 from blobmocap.stages.hand_reach import hand_reach
-from blobmocap.types import ImageSize
+
+from painted_views import H, W, OneColour, ring_camera  # tests/stages, on sys.path
 
 SKIN_BGR = (120, 160, 220)
-H, W = 480, 640
 CENTRE = np.array([0.3, 0.1, 1.0])
 RADIUS = 0.03
 
 
-class SkinOnly:
-    def identify(self, image: np.ndarray) -> np.ndarray:
-        out = np.full(image.shape[:2], -1, np.int8)
-        out[np.all(image == SKIN_BGR, axis=-1)] = COLOR_CLASSES.index("skin")
-        return out
+def SkinOnly() -> OneColour:  # noqa: N802  (a stand-in look-up, named like a class)
+    return OneColour(SKIN_BGR, "skin")
 
 
 def camera(yaw_deg: float) -> Camera:
-    a = math.radians(yaw_deg)
-    eye = CENTRE + np.array([3.0 * math.cos(a), 3.0 * math.sin(a), 0.8])
-    R, t = look_at(eye, CENTRE)
-    K = np.array([[600.0, 0, W / 2], [0, 600.0, H / 2], [0, 0, 1]])
-    return Camera(f"cam{yaw_deg:g}", ImageSize(H, W), K, np.zeros(5), R, t)
+    return ring_camera(yaw_deg, CENTRE, 3.0, 0.8)
 
 
 def paint_capsule(img, cam, a, b, r):

@@ -14,31 +14,21 @@ import cv2
 import numpy as np
 import pytest
 
-from blobmocap.conventions import COLOR_CLASSES
-from blobmocap.geometry.camera import Camera, look_at
+from blobmocap.geometry.camera import Camera
 from blobmocap.stages.shank_axis import cap_directions, shank_axis
-from blobmocap.types import ImageSize
+
+from painted_views import H, W, OneColour, ring_camera  # tests/stages, on sys.path
 
 TROUSERS_BGR = (60, 60, 60)
-H, W = 480, 640
 CENTRE = np.array([0.2, 0.1, 0.5])
 
 
-class TrousersOnly:
-    """The colour look-up's interface: trousers where the pixel has their colour."""
-
-    def identify(self, image: np.ndarray) -> np.ndarray:
-        out = np.full(image.shape[:2], -1, np.int8)
-        out[np.all(image == TROUSERS_BGR, axis=-1)] = COLOR_CLASSES.index("trousers")
-        return out
+def TrousersOnly() -> OneColour:  # noqa: N802  (a stand-in look-up, named like a class)
+    return OneColour(TROUSERS_BGR, "trousers")
 
 
 def camera(yaw_deg: float) -> Camera:
-    a = math.radians(yaw_deg)
-    eye = CENTRE + np.array([3.5 * math.cos(a), 3.5 * math.sin(a), 1.5])
-    R, t = look_at(eye, CENTRE)
-    K = np.array([[600.0, 0, W / 2], [0, 600.0, H / 2], [0, 0, 1]])
-    return Camera(f"cam{yaw_deg:g}", ImageSize(H, W), K, np.zeros(5), R, t)
+    return ring_camera(yaw_deg, CENTRE, 3.5, 1.5)
 
 
 def paint_tube(img: np.ndarray, cam: Camera, a: np.ndarray, b: np.ndarray, radius: float) -> None:

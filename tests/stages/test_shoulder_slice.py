@@ -12,34 +12,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blobmocap.conventions import COLOR_CLASSES
-from blobmocap.geometry.camera import Camera, look_at
+from blobmocap.geometry.camera import Camera
 from blobmocap.stages.shoulder_slice import SLICE_BELOW_HEAD, shoulder_slice
-from blobmocap.types import ImageSize
+
+from painted_views import H, W, OneColour, ring_camera  # tests/stages, on sys.path
 
 SHIRT_BGR = (185, 80, 40)
-H, W = 480, 640
 HEAD = np.array([0.1, 0.2, 1.60])
 TORSO = np.array([0.1, 0.2, 1.25])
 STATURE = 1.70
 
 
-class ShirtOnly:
-    """The colour look-up's interface: shirt where the pixel has the shirt's colour."""
-
-    def identify(self, image: np.ndarray) -> np.ndarray:
-        out = np.full(image.shape[:2], -1, np.int8)
-        out[np.all(image == SHIRT_BGR, axis=-1)] = COLOR_CLASSES.index("shirt")
-        return out
+def ShirtOnly() -> OneColour:  # noqa: N802  (the stand-in's old name)
+    return OneColour(SHIRT_BGR, "shirt")
 
 
 def camera(yaw_deg: float = 0.0) -> Camera:
     """A camera 3 m from Q, level with it, looking at it from the direction ``yaw_deg``."""
     q = np.array([TORSO[0], TORSO[1], HEAD[2] - SLICE_BELOW_HEAD * STATURE])
-    a = np.radians(yaw_deg)
-    R, t = look_at(q + 3.0 * np.array([np.cos(a), np.sin(a), 0.0]), q)
-    K = np.array([[500.0, 0, W / 2], [0, 500.0, H / 2], [0, 0, 1]])
-    return Camera("cam", ImageSize(H, W), K, np.zeros(5), R, t)
+    return ring_camera(yaw_deg, q, 3.0, 0.0, f_px=500.0)
 
 
 def painted(cam: Camera, left_px: int, right_px: int) -> np.ndarray:

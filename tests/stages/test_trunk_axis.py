@@ -15,31 +15,21 @@ import cv2
 import numpy as np
 import pytest
 
-from blobmocap.conventions import COLOR_CLASSES
-from blobmocap.geometry.camera import Camera, look_at
+from blobmocap.geometry.camera import Camera
 from blobmocap.stages.trunk_axis import trunk_axis, view_axis
-from blobmocap.types import ImageSize
+
+from painted_views import H, W, OneColour, ring_camera  # tests/stages, on sys.path
 
 SHIRT_BGR = (185, 80, 40)
-H, W = 480, 640
 CENTRE = np.array([0.3, -0.2, 1.15])
 
 
-class ShirtOnly:
-    """The colour look-up's interface: shirt where the pixel has the shirt's colour."""
-
-    def identify(self, image: np.ndarray) -> np.ndarray:
-        out = np.full(image.shape[:2], -1, np.int8)
-        out[np.all(image == SHIRT_BGR, axis=-1)] = COLOR_CLASSES.index("shirt")
-        return out
+def ShirtOnly() -> OneColour:  # noqa: N802  (the stand-in's old name)
+    return OneColour(SHIRT_BGR, "shirt")
 
 
 def camera(yaw_deg: float) -> Camera:
-    a = math.radians(yaw_deg)
-    eye = CENTRE + np.array([4.0 * math.cos(a), 4.0 * math.sin(a), 0.3])
-    R, t = look_at(eye, CENTRE)
-    K = np.array([[600.0, 0, W / 2], [0, 600.0, H / 2], [0, 0, 1]])
-    return Camera(f"cam{yaw_deg:g}", ImageSize(H, W), K, np.zeros(5), R, t)
+    return ring_camera(yaw_deg, CENTRE, 4.0, 0.3)
 
 
 def leaning_axis(forward_deg: float, side_deg: float) -> np.ndarray:

@@ -204,6 +204,20 @@ def file_measured(used: dict, est) -> dict:
 LABEL_ROUNDS = 3
 
 
+#: hand_reach.csv's columns
+HAND_REACH_COLUMNS = ("frame", "hand", "reach_m")
+
+
+def _shank_rows(f: int, shanks: np.ndarray) -> list:
+    """shank_axis.csv's rows of frame ``f`` (its measured legs)."""
+    return [[f, ("left_leg", "right_leg")[leg], *row] for leg, row in enumerate(shanks) if np.isfinite(row[0])]
+
+
+def _reach_rows(f: int, reach: np.ndarray) -> list:
+    """hand_reach.csv's rows of frame ``f`` (its measured hands)."""
+    return [[f, ("left_hand", "right_hand")[k], r] for k, r in enumerate(reach) if np.isfinite(r)]
+
+
 def _rewrite_limb_files(out: Path, shanks: list, reach: list) -> None:
     """shank_axis.csv and hand_reach.csv again from the kept (relabelled) rows, each to a
     temporary file first and then in its place (a kill leaves the old file whole)."""
@@ -214,14 +228,12 @@ def _rewrite_limb_files(out: Path, shanks: list, reach: list) -> None:
 
     with CsvWriter(out / ".shank_axis.csv.tmp", list(SHANK_COLUMNS), precision=6) as w:
         for f, rows in enumerate(shanks):
-            for leg, row in enumerate(rows):
-                if np.isfinite(row[0]):
-                    w.write([f, ("left_leg", "right_leg")[leg], *row])
-    with CsvWriter(out / ".hand_reach.csv.tmp", ["frame", "hand", "reach_m"]) as w:
+            for row in _shank_rows(f, rows):
+                w.write(row)
+    with CsvWriter(out / ".hand_reach.csv.tmp", list(HAND_REACH_COLUMNS)) as w:
         for f, rows in enumerate(reach):
-            for k, r in enumerate(rows):
-                if np.isfinite(r):
-                    w.write([f, ("left_hand", "right_hand")[k], r])
+            for row in _reach_rows(f, rows):
+                w.write(row)
     os.replace(out / ".shank_axis.csv.tmp", out / "shank_axis.csv")
     os.replace(out / ".hand_reach.csv.tmp", out / "hand_reach.csv")
 
@@ -262,7 +274,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     ws = CsvWriter(out / "slices.csv", ["frame", "camera", "ex", "ey", "width_m", "z_m"])
     wa = CsvWriter(out / "trunk_axis.csv", ["frame", "ax", "ay", "az"], precision=6)
     wk = CsvWriter(out / "shank_axis.csv", list(SHANK_COLUMNS), precision=6)
-    wh = CsvWriter(out / "hand_reach.csv", ["frame", "hand", "reach_m"])
+    wh = CsvWriter(out / "hand_reach.csv", list(HAND_REACH_COLUMNS))
     # the BVH is opened after the first pass: its offsets are the subject measured there
     poses = PoseWriter(out, fps)
     if cfg.overlay:
@@ -318,23 +330,20 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             kept_slices.append(sl)
             kept_axes.append(ax)
             # the shanks from the trousers above the ankle cuffs: the knees' evidence
-            ankles = cuff_hints(per.cuffs3d)[2:4] if cfg.use_cuffs else np.full((2, 3), np.nan)
-            shanks = shank_axis(images, cams, lut, ankles, shank_guess, shank_length)
-            for leg, row in enumerate(shanks):
-                if np.isfinite(row[0]):
-                    wk.write([f, ("left_leg", "right_leg")[leg], *row])
+            hints = cuff_hints(per.cuffs3d) if cfg.use_cuffs else np.full((4, 3), np.nan)
+            shanks = shank_axis(images, cams, lut, hints[2:4], shank_guess, shank_length)
+            for row in _shank_rows(f, shanks):
+                wk.write(row)
             shank_guess = np.where(np.isfinite(shanks[:, :3]), shanks[:, :3], shank_guess)
             kept_shanks.append(shanks)
             # how far each hand's skin reaches beyond its blob: where the blob sits on the
             # hand (a statistic over the session, so on the slices' frames)
             reach = np.full(2, np.nan)
             if f % slice_every == 0:
-                wrists = cuff_hints(per.cuffs3d)[0:2] if cfg.use_cuffs else np.full((2, 3), np.nan)
                 hands = b3.xyz[[BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]]
-                reach = hand_reach(images, cams, lut, hands, wrists)
-                for k, r in enumerate(reach):
-                    if np.isfinite(r):
-                        wh.write([f, ("left_hand", "right_hand")[k], r])
+                reach = hand_reach(images, cams, lut, hands, hints[0:2])
+                for row in _reach_rows(f, reach):
+                    wh.write(row)
             kept_reach.append(reach)
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
