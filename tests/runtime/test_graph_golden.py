@@ -6,7 +6,9 @@ session ``blobmocap synth --bvh src/blobmocap/data/cmu_131_01_walk_30fps.bvh --s
 --seed 7`` (4 cameras, mp4): blobs3d.csv of the commit before the stage graph (5fbf29e,
 the hand-wired FramePipeline); joints3d.csv re-made when the pose stage began measuring
 the shanks, where the hand blob sits and the ankle cuffs' offset (the method changed on
-purpose: the walk's MPJPE 5.30 -> 5.11 cm against its truth; the blobs unchanged). On
+purpose: the walk's MPJPE 5.30 -> 5.11 cm against its truth; the blobs unchanged), and
+again when the offline runner began carrying the hands across the frames no view saw
+them (stages/hand_gaps.py: 5.11 -> 5.03 cm; the blobs unchanged). On
 this machine the graph's files are byte-identical to them; the test allows the CSVs' last digit (1e-5 m) on a few values so that a library's
 rounding on another machine does not fail it, and nothing more: a change of logic moves
 many joints by centimetres.
@@ -26,7 +28,7 @@ from blobmocap.io.csvio import read_csv
 HERE = Path(__file__).resolve().parent
 DEMO = HERE.parents[1] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
 GOLDEN = {
-    "joints3d.csv": ("walk_seed7_joints3d.csv", "7c8f1ef658c0fd2f"),
+    "joints3d.csv": ("walk_seed7_joints3d.csv", "62726a1f01f67f83"),
     "blobs3d.csv": ("walk_seed7_blobs3d.csv", "56df419e95059fef"),
 }
 

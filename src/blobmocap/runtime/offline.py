@@ -43,7 +43,7 @@ from blobmocap.io.summary import RunSummary
 from blobmocap.runtime.checks import warn_session
 from blobmocap.runtime.graph import GraphSettings, StageGraph, cuff_hints
 from blobmocap.runtime.session_labels import LABEL_EVENTS, continuity_relabels, side_check_relabels
-from blobmocap.types import Perceived  # noqa: F401  (re-exported)
+from blobmocap.types import Blobs3D, Perceived  # noqa: F401  (Perceived re-exported)
 
 __all__ = ["MEASURED", "SLICE_EVERY_S", "ProcessConfig", "RunSummary", "StageGraph", "load_pipeline_inputs",
            "measured_subject", "process_session", "draw_overlay"]
@@ -246,6 +246,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
     from blobmocap.io.outputs import PerceptionWriter, PoseWriter  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
+    from blobmocap.stages.hand_gaps import fill_hands  # noqa: PLC0415
     from blobmocap.stages.hand_reach import hand_reach  # noqa: PLC0415
     from blobmocap.stages.shank_axis import SHANK_COLUMNS, shank_axis  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
@@ -352,12 +353,12 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m)
         pose_stage = graph.pose
 
-        def calibrate():
+        def calibrate(b3s=None):
             # The subject's proportions, measured over the whole session (METHOD.md §5.2
             # asks for lengths from a height or from the data; offline we can use all of it).
             hints = [cuff_hints(c) if cfg.use_cuffs else np.full((4, 3), np.nan) for c in perception.cuffs]
             est = pose_stage.calibrate(
-                np.stack([b.xyz for b in perception.b3]),
+                np.stack([b.xyz for b in (perception.b3 if b3s is None else b3s)]),
                 np.stack(hints) if cfg.use_cuffs else None,
                 np.stack(kept_slices),
                 trunk_axes=np.stack(kept_axes),
@@ -391,6 +392,16 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 summary.warn(f"frames {first}-{last}: {pair} relabelled left/right (the labelling found them swapped)")
         kept_b3 = perception.b3
         kept_blobs2d = perception.blobs2d
+        if kept_b3:
+            # the hands across the frames no view saw them: ghosts dropped, gaps carried
+            # in a straight line (stages/hand_gaps.py), for the pose stage only
+            filled, gap_counts = fill_hands(np.stack([b.xyz for b in kept_b3]), np.stack([b.views for b in kept_b3]),
+                                            fps, height)
+            if gap_counts:
+                kept_b3 = [Blobs3D(b.frame, b.t_us, x, b.views, b.held) for b, x in zip(kept_b3, filled, strict=True)]
+                for name, n in gap_counts.items():
+                    summary.count(name, n)
+                est, kept_hints = calibrate(kept_b3)
         if kept_b3:
             shoulders = "slices" if est.shoulder_half_width_m is not None else ("reach" if est.frames else "prior")
             measured = measured_subject(est)

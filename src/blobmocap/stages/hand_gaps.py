@@ -1,0 +1,139 @@
+"""The hands' paths across the frames no view saw them, offline (issue 14: no draw above
+8 cm). **[our choice]**
+
+METHOD.md §4 holds a blob where it was last seen when fewer than two rays make it. For a
+hand that is the right thing live, where the future is unknown; offline it is not. A hand
+hidden behind the trunk for half a second stays where it was lost while the body walks
+on, and with three cameras a hidden hand often comes back for a frame as a *ghost*: two
+rays that meet by chance (one through the other hand, say), fused once and then held for
+the rest of the gap (randomised draw 11 of seed 0: the left hand 50 cm off on 13 frames).
+
+:func:`ghost_runs` finds such points: a run of at most ``max_frames`` frames fused from
+only two views (with two rays there is nothing to check them against), held on both sides,
+and further than ``off_m`` from the straight path between where the hand was fused before
+and after. Such a run is treated as unseen.
+
+:func:`fill_gaps` then carries each hand across a gap of at most ``max_frames`` frames in a
+straight line from where it was fused last to where it is fused next, instead of holding
+it. Longer gaps, and gaps at the session's ends, keep the hold.
+
+Only gaps where the fusion *held* the hand count: a hand the blob rules placed (at the
+face, at the other hand: ``stages/blob_rules.py``) moved without rays and is kept.
+
+Pure: arrays in, arrays out; ``runtime/offline.py`` applies :func:`fill_hands` to what the
+pose stage is given, and ``bench/ik_replay.py`` does the same, so the outputs' blobs3d.csv
+keeps what was perceived.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blobmocap.conventions import BLOB_INDEX
+
+__all__ = ["GHOST_MAX_S", "GHOST_OFF_M", "GHOST_VIEWS", "MAX_GAP_S", "fill_gaps", "fill_hands", "ghost_runs", "held_in_place"]
+
+#: s: the longest run of two-view fusions that may be a ghost
+GHOST_MAX_S = 0.1
+#: the most views a ghost is fused from
+GHOST_VIEWS = 2
+#: m (1.70 m subject): how far off the path before and after a ghost lies (a hand's
+#: length and a half: a hand fused from two views is within 10 cm of the truth on 90 % of
+#: its frames, docs/accuracy-notes.md)
+GHOST_OFF_M = 0.15
+#: s: the longest gap carried in a straight line (about a walk's arm swing)
+MAX_GAP_S = 1.0
+
+_HANDS = (BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"])
+
+
+def held_in_place(xyz: np.ndarray, views: np.ndarray) -> np.ndarray:
+    """(F,) bool: frames where the fusion held the point where it was (no views, and the
+    position of the frame before exactly: Fuse3D repeats its last output)."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    same = np.zeros(len(xyz), dtype=bool)
+    same[1:] = np.all(xyz[1:] == xyz[:-1], axis=1)
+    return (np.asarray(views) == 0) & same
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _chord(xyz: np.ndarray, lo: int, hi: int, frames: np.ndarray) -> np.ndarray:
+    t = ((frames - lo) / (hi - lo))[:, None]
+    return (1.0 - t) * xyz[lo] + t * xyz[hi]
+
+
+def ghost_runs(xyz: np.ndarray, views: np.ndarray, held: np.ndarray, max_frames: int,
+               max_views: int = GHOST_VIEWS, off_m: float = GHOST_OFF_M) -> list[tuple[int, int]]:
+    """The runs ``(first, stop)`` of a point's frames that are ghosts (see the module).
+
+    xyz : (F, 3) m; views : (F,) the views each frame's point was fused from (0 = none);
+    held : (F,) bool, :func:`held_in_place`.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    views = np.asarray(views)
+    held = np.asarray(held, dtype=bool)
+    fused = views > 0
+    n = len(views)
+    out = []
+    for a, b in _runs(fused):
+        if b - a > max_frames or a == 0 or b >= n or not (held[a - 1] and held[b]):
+            continue
+        if np.any(views[a:b] > max_views):
+            continue
+        before, after = np.flatnonzero(fused[:a]), np.flatnonzero(fused[b:])
+        if len(before) == 0 or len(after) == 0:
+            continue
+        lo, hi = int(before[-1]), b + int(after[0])
+        off = np.linalg.norm(xyz[a:b] - _chord(xyz, lo, hi, np.arange(a, b)), axis=1)
+        if float(off.max()) > off_m:
+            out.append((a, b))
+    return out
+
+
+def fill_gaps(xyz: np.ndarray, missing: np.ndarray, fused: np.ndarray, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(xyz', filled)``: each run of ``missing`` frames of at most ``max_frames``, with a
+    ``fused`` frame on both sides, replaced by the straight line between those two frames'
+    points; ``filled`` (F,) bool marks the frames replaced."""
+    out = np.array(xyz, dtype=np.float64, copy=True)
+    missing, fused = np.asarray(missing, dtype=bool), np.asarray(fused, dtype=bool)
+    filled = np.zeros(len(out), dtype=bool)
+    n = len(out)
+    for a, b in _runs(missing):
+        lo, hi = a - 1, b
+        if b - a > max_frames or lo < 0 or hi >= n or not (fused[lo] and fused[hi]):
+            continue
+        out[a:b] = _chord(out, lo, hi, np.arange(a, b))
+        filled[a:b] = True
+    return out, filled
+
+
+def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float = 1.70) -> tuple[np.ndarray, dict]:
+    """The six blobs of every frame with the hands' ghosts dropped and their gaps filled.
+
+    xyz : (F, 6, 3) m, views : (F, 6), as fused (and relabelled) over the session.
+    Returns ``(xyz', counts)``: xyz' a copy with the hands' rows changed;
+    counts ``{"ghost:<hand>": frames, "gap_filled:<hand>": frames}`` (non-zero only).
+    """
+    xyz = np.array(xyz, dtype=np.float64, copy=True)
+    views = np.asarray(views)
+    ghost_frames = max(1, round(GHOST_MAX_S * fps))
+    gap_frames = max(1, round(MAX_GAP_S * fps))
+    off = GHOST_OFF_M * stature_m / 1.70
+    counts: dict[str, int] = {}
+    for k in _HANDS:
+        name = "left_hand" if k == _HANDS[0] else "right_hand"
+        held = held_in_place(xyz[:, k], views[:, k])
+        fused = views[:, k] > 0
+        missing = held.copy()
+        for a, b in ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off):
+            missing[a:b] = True
+            fused[a:b] = False
+            counts[f"ghost:{name}"] = counts.get(f"ghost:{name}", 0) + (b - a)
+        xyz[:, k], filled = fill_gaps(xyz[:, k], missing, fused, gap_frames)
+        if filled.any():
+            counts[f"gap_filled:{name}"] = int(filled.sum())
+    return xyz, counts
