@@ -151,3 +151,56 @@ def test_live_warns_when_the_head_is_never_found(rendered: Path, tmp_path: Path)
     summary, _ = run_live(s, cfg)
     assert any(w.startswith("head blob never found in any view") for w in summary.warnings)
     assert any(w.startswith("head blob never found in any view") for w in _warnings(s))
+
+
+# -- a background that dims to a blob's colour ------------------------------------------
+def _lut():
+    """A colour table learnt from flat patches: skin (BGR 120, 150, 200) and three others,
+    each at several brightnesses."""
+    from blobmocap.colour import build_lut, learn_colour_model  # noqa: PLC0415
+
+    looks = {"skin": (120, 150, 200), "shirt": (200, 60, 40), "trousers": (60, 160, 60), "socks": (200, 60, 200)}
+    patches = {}
+    for name, bgr in looks.items():
+        ramp = np.linspace(0.35, 1.0, 64)[:, None, None] * np.asarray(bgr, np.float64)[None, None, :]
+        patches[name] = [np.repeat(ramp, 8, axis=1).round().astype(np.uint8)]
+    return build_lut(learn_colour_model(patches))
+
+
+def test_a_background_that_dims_to_skin_is_measured() -> None:
+    from blobmocap.runtime.checks import shadow_lookalikes  # noqa: PLC0415
+
+    lut = _lut()
+    floor = SimpleNamespace(mean=np.full((40, 40, 3), (150, 187, 250), np.float32))  # skin's hue, brighter
+    grey = SimpleNamespace(mean=np.full((40, 40, 3), (128, 128, 128), np.float32))
+    assert shadow_lookalikes(floor, lut)["skin"] == 1.0
+    assert shadow_lookalikes(grey, lut) == {"skin": 0.0, "shirt": 0.0, "trousers": 0.0, "socks": 0.0}
+
+
+def test_hands_unseen_before_such_a_background_are_a_warning() -> None:
+    from blobmocap.runtime.checks import UNSEEN_SHARE  # noqa: PLC0415
+
+    lut = _lut()
+    floor = SimpleNamespace(mean=np.full((40, 40, 3), (150, 187, 250), np.float32))
+    grey = SimpleNamespace(mean=np.full((40, 40, 3), (128, 128, 128), np.float32))
+    z = _head_z(1.70)
+    seen, unseen = [2] * B, [2] * B
+    unseen[BLOB_INDEX["left_hand"]] = 0
+    n_unseen = int(20 * UNSEEN_SHARE) + 2  # more than the share
+    frames = [_frame([50] * B, unseen if f < n_unseen else seen, z) for f in range(20)]
+
+    def warned(backgrounds):
+        checks = SessionChecks()
+        for per in frames:
+            checks.add(per, np.array([1.0, 0.0, 0.0]))
+        summary = RunSummary(echo=False)
+        warn_session(summary, checks, Path("s/session.toml"), 1.70, backgrounds, lut)
+        return summary
+
+    s = warned({"cam0": grey, "cam1": floor})
+    assert len(s.warnings) == 1, s.warnings
+    assert s.warnings[0].startswith(f"left_hand not located in 3-D on {100 * n_unseen // 20} % of the 20 frames")
+    assert "cam1 100 %" in s.warnings[0] and "cam0" not in s.warnings[0]
+    assert s.counts == {"shadow_lookalike:left_hand": 1}
+    # the same frames before a grey room: a hand hidden as often for another reason, no warning
+    assert warned({"cam0": grey}).warnings == []

@@ -7,7 +7,13 @@ no single frame shows:
 * the subject's facing never measured (stages/associate.py measures it from the feet and
   their cuffs): left and right were guessed and never checked;
 * a stature given in session.toml that the head blob contradicts by more than
-  ``STATURE_TOL_M``: every length of the body model is scaled from it.
+  ``STATURE_TOL_M``: every length of the body model is scaled from it;
+* a hand or foot not located in 3-D on more than ``UNSEEN_SHARE`` of the frames where some
+  camera's background, dimmed as a shadow dims it, has that blob's colour over at least
+  ``LOOKALIKE_SHARE`` of its pixels (:func:`shadow_lookalikes`): the foreground test takes
+  such a hand before such a floor for the subject's shadow (background.foreground_mask),
+  and the limb is held or guessed there. (A hand hidden behind the trunk or clasped in the
+  other is unseen as often, and is not warned about: it has no such cause.)
 
 :class:`SessionChecks` is fed by the graph's head (``Head.perceive``) on every frame, so
 that the offline and the live runner (and any other driving the head) share it;
@@ -25,6 +31,12 @@ from blobmocap.conventions import BLOB_CLASS, BLOB_INDEX, BLOBS
 
 #: A measured stature further than this (m) from session.toml's is warned about.
 STATURE_TOL_M = 0.05
+#: A hand or foot unlocated in 3-D on more than this share of the frames ...
+UNSEEN_SHARE = 0.25
+#: ... with a camera whose background dims to its colour over this share of the pixels
+LOOKALIKE_SHARE = 0.25
+#: :func:`shadow_lookalikes`: the dimming factors tried across background.SHADOW_RATIO
+_LOOKALIKE_ALPHAS = 12
 
 
 class SessionChecks:
@@ -39,6 +51,7 @@ class SessionChecks:
         self.seen_3d = np.zeros(len(BLOBS), bool)
         self.facing_measured = False
         self._head_z: list[float] = []
+        self.unlocated = np.zeros(len(BLOBS), np.int64)  # frames each blob was not fused in 3-D
 
     def add(self, per, facing) -> None:
         """One frame: per a types.Perceived, facing the association's (3,) (NaN = none yet)."""
@@ -48,6 +61,7 @@ class SessionChecks:
                 self.seen_2d |= np.asarray(bl.count) > 0
         b3 = per.blobs3d
         self.seen_3d |= np.asarray(b3.views) > 0
+        self.unlocated += np.asarray(b3.views) == 0
         if not self.facing_measured and facing is not None and bool(np.all(np.isfinite(facing))):
             self.facing_measured = True
         h = BLOB_INDEX["head"]
@@ -59,14 +73,57 @@ class SessionChecks:
         return np.asarray(self._head_z, dtype=np.float64)
 
 
-def warn_session(summary, checks: SessionChecks, session_toml: Path, given_height_m: float | None) -> None:
+def shadow_lookalikes(background, lut, step: int = 4) -> dict[str, float]:
+    """Per colour class of ``lut`` (a colour.ColourLUT): the share of the pixels of
+    ``background`` (a background.BackgroundModel; every ``step``-th row and column) whose
+    colour, dimmed by some factor in background.SHADOW_RATIO, the table identifies as that
+    class. A blob of that colour before such pixels is a dimmed copy of the background to
+    the foreground test, i.e. a shadow."""
+    from blobmocap.background import SHADOW_RATIO  # noqa: PLC0415
+
+    bgr = np.asarray(background.mean, dtype=np.float32)[::step, ::step].reshape(1, -1, 3)
+    hit = np.zeros((len(lut.classes), bgr.shape[1]), bool)
+    for alpha in np.linspace(SHADOW_RATIO[0], SHADOW_RATIO[1], _LOOKALIKE_ALPHAS):
+        cls = lut.identify(np.clip(np.rint(alpha * bgr), 0, 255).astype(np.uint8))[0]
+        for k in range(len(lut.classes)):
+            hit[k] |= cls == k
+    return {name: float(hit[k].mean()) for k, name in enumerate(lut.classes)}
+
+
+def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, lut) -> None:
+    """The hands and feet unlocated on many frames before backgrounds that dim to their
+    colour (the module's docstring)."""
+    n = checks.frames
+    share = checks.unlocated / n
+    often = [b for b, name in enumerate(BLOBS) if BLOB_CLASS[name] != "shirt" and name != "head"
+             and checks.seen_2d[b] and share[b] > UNSEEN_SHARE]
+    if not often or not backgrounds or lut is None:
+        return
+    looks = {cam: shadow_lookalikes(bg, lut) for cam, bg in backgrounds.items()}
+    for b in often:
+        name, cls = BLOBS[b], BLOB_CLASS[BLOBS[b]]
+        cams = {cam: v.get(cls, 0.0) for cam, v in looks.items() if v.get(cls, 0.0) >= LOOKALIKE_SHARE}
+        if not cams:
+            continue
+        where = ", ".join(f"{cam} {100 * v:.0f} %" for cam, v in cams.items())
+        summary.count(f"shadow_lookalike:{name}")
+        summary.warn(f"{name} not located in 3-D on {100 * share[b]:.0f} % of the {n} frames: the background, "
+                     f"dimmed, has the {cls!r} colour ({where} of its pixels), and {cls} before it passes for the "
+                     "subject's shadow there; a floor or wall of another colour avoids it")
+
+
+def warn_session(summary, checks: SessionChecks, session_toml: Path, given_height_m: float | None,
+                 backgrounds: dict | None = None, lut=None) -> None:
     """The end-of-run warnings of ``checks`` into ``summary`` (one each; nothing for a run
-    without frames). ``given_height_m``: session.toml's stature, or None (not checked)."""
+    without frames). ``given_height_m``: session.toml's stature, or None (not checked).
+    ``backgrounds`` (camera name → background.BackgroundModel) and ``lut`` (the session's
+    colour.ColourLUT): for the backgrounds that dim to a blob's colour (None: not checked)."""
     from blobmocap.body.stature import STATURE_RANGE_M, estimate_stature  # noqa: PLC0415
 
     n = checks.frames
     if n == 0:
         return
+    _warn_lookalikes(summary, checks, backgrounds, lut)
     for b, name in enumerate(BLOBS):
         cls = BLOB_CLASS[name]
         if not checks.seen_2d[b]:

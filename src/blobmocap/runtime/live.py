@@ -853,7 +853,8 @@ class LiveRunner:
         from blobmocap.runtime.checks import warn_session  # noqa: PLC0415
 
         # blobs never found, the facing never measured, a stature the head contradicts
-        warn_session(self.summary, self.head.checks, self.inputs.paths.root / "session.toml", self.inputs.info.height_m)
+        warn_session(self.summary, self.head.checks, self.inputs.paths.root / "session.toml", self.inputs.info.height_m,
+                     self.inputs.backgrounds, self.inputs.lut)
         self.summary.live = {**self.stats.as_dict(), "cameras": len(self.cams), "workers": len(self.groups),
                              "graph": {"camera": list(CAMERA_CHAIN), "head": list(HEAD_CHAIN)},
                              **self._transport_info()}

@@ -350,7 +350,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
         # blobs never found, the facing never measured, a given stature the head contradicts
-        warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m)
+        warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m, inputs.backgrounds, lut)
         pose_stage = graph.pose
 
         def calibrate(b3s=None):
