@@ -236,8 +236,9 @@ def _is_avatar_colour(rgb) -> bool:
 
 def _one_run(demo_out: Path, run_dir: Path, browser_page, artifacts_dir: Path, tag: str) -> dict:
     """One demo run watched by the page and a raw client, every check made on the way.
-    Returns what it saw; ``missed`` True where the ball was never touched (nothing else
-    failed), for the caller to judge."""
+    Returns what it saw; ``missed`` True where the ball was never touched, or touched but
+    never sent 0.8 m in a run that dropped frame-sets (nothing else failed), for the caller
+    to judge."""
     art = lambda name: artifacts_dir / f"demo{tag}_{name}"  # noqa: E731
     t_start = time.monotonic()
     port = _free_port()
@@ -340,9 +341,30 @@ def _one_run(demo_out: Path, run_dir: Path, browser_page, artifacts_dir: Path, t
             art("kicked_canvas.png").write_bytes(kicked["png_bytes"])
             p0, p1 = np.array(before["ball_px"]), np.array(kicked["ball_px"])
             assert np.linalg.norm(p1 - p0) > 20, (p0, p1)
-            if 1 <= p1[0] < VIEWPORT["width"] - 1 and 1 <= p1[1] < VIEWPORT["height"] - 1:
-                seen = _pixel(kicked["img"], p1)
-                assert seen[0] > 150 and seen[1] > 150, (p1, seen)  # the ball (white, or the hit's yellow) there
+            # the ball (white, or the hit's yellow) is drawn where it went: on one of the
+            # next few frames the page draws (on one frame it can be behind the avatar),
+            # unless it leaves the picture or the run ends first
+            looked, snap_k = [], kicked
+            for _ in range(10):
+                p = np.array(snap_k["ball_px"])
+                if not (1 <= p[0] < VIEWPORT["width"] - 1 and 1 <= p[1] < VIEWPORT["height"] - 1):
+                    break
+                seen = _pixel(snap_k["img"], p)
+                looked.append((snap_k["frame"], p.round().tolist(), seen.tolist()))
+                if seen[0] > 150 and seen[1] > 150:
+                    break
+                from playwright.sync_api import TimeoutError as PlaywrightTimeoutError  # noqa: PLC0415
+
+                try:
+                    page.wait_for_function("(f) => window.blobmocap.drawnFrame > f || window.blobmocap.state !== 'live'",
+                                           arg=snap_k["frame"], timeout=5_000, polling=10)
+                except PlaywrightTimeoutError:
+                    break
+                if page.evaluate("() => window.blobmocap.state") != "live":
+                    break
+                snap_k = _snapshot(page)
+            else:
+                pytest.fail(f"the kicked ball is not drawn where it went on 10 frames: {looked}")
 
         # -- the run ends: the demo exits cleanly -------------------------------------
         try:
@@ -408,6 +430,10 @@ def _one_run(demo_out: Path, run_dir: Path, browser_page, artifacts_dir: Path, t
         if not hits and touched == 0 and kicked is None:
             assert np.abs(balls - balls[0]).max() < 1e-3, "untouched, the ball moved"
             return {**info, "missed": True}
+        if kicked is None and not info["kept_up"]:
+            # touched, but a run that dropped frame-sets swept the foot over fewer, longer
+            # steps (a loaded machine): a weak kick is judged like a miss, by the caller
+            return {**info, "missed": True}
         assert kicked is not None, f"hit {hits} but the page's ball never went 0.8 m"
         assert touched >= 1, stdout
         # A hit is on its contact frame only; latest wins may have skipped that one message.
@@ -455,7 +481,7 @@ def test_the_live_demo_in_a_browser(tmp_path, browser, browser_page, artifacts_d
             break
         if result["kept_up"]:
             pytest.fail(f"the kick missed the ball in a run that kept up (no frame-set dropped):\n{result['stdout']}")
-        print(f"\ndemo e2e: run {k + 1} missed the ball with {result['dropped']} frame-set(s) dropped "
+        print(f"\ndemo e2e: run {k + 1} missed the ball (or kicked it weakly) with {result['dropped']} frame-set(s) dropped "
               f"(the machine did not keep up): {result['stdout'].splitlines()[0]}")
     record_property("demo_runs", len(runs))
     record_property("demo_mpjpe_cm", [r["mpjpe_cm"] for r in runs])
