@@ -65,7 +65,7 @@ def test_a_ghost_between_holds_is_dropped_and_the_gap_filled():
     path[12] += (0.0, 0.5, 0.3)
     xyz = _as_fused(path, views)
     held = held_in_place(xyz, views)
-    assert ghost_runs(xyz, views, held, max_frames=3) == [(12, 13)]
+    assert ghost_runs(xyz, views, held, max_frames=3) == ([(12, 13)], [])
     all6 = np.zeros((30, 6, 3))
     all6[:, LH] = xyz
     all6[:, RH] = truth + (0.4, 0, 0)
@@ -84,16 +84,35 @@ def test_what_is_not_a_ghost_stays():
     views[8:22] = 0
     views[12:14] = 2
     near = _as_fused(truth, views)  # two-view fusions on the hand's path: the hand, seen again
-    assert ghost_runs(near, views, held_in_place(near, views), max_frames=3) == []
+    assert ghost_runs(near, views, held_in_place(near, views), max_frames=3) == ([], [])
     seen = views.copy()
     seen[12:14] = 3  # fused from three views: corroborated, whatever the path says
     path = truth.copy()
     path[12:14] += (0.0, 0.5, 0.0)
     far = _as_fused(path, seen)
-    assert ghost_runs(far, seen, held_in_place(far, seen), max_frames=3) == []
+    assert ghost_runs(far, seen, held_in_place(far, seen), max_frames=3) == ([], [])
     long = views.copy()
     long[12:17] = 2  # five frames of the same two-view point: longer than a ghost's run
     path = truth.copy()
     path[12:17] += (0.0, 0.5, 0.0)
     run = _as_fused(path, long)
-    assert ghost_runs(run, long, held_in_place(run, long), max_frames=3) == []
+    assert ghost_runs(run, long, held_in_place(run, long), max_frames=3) == ([], [])
+
+
+def test_no_gap_is_carried_towards_a_two_view_point_that_cannot_be_judged():
+    truth = _swing(40)
+    views = np.full(40, 3)
+    views[10:] = 0  # lost from frame 10 to the end ...
+    views[25] = 2  # ... but for one two-view fusion far off its path, held to the end
+    path = truth.copy()
+    path[25] += (0.0, 0.4, 0.5)
+    xyz = _as_fused(path, views)
+    held = held_in_place(xyz, views)
+    assert ghost_runs(xyz, views, held, max_frames=3) == ([], [(25, 26)])
+    all6 = np.zeros((40, 6, 3))
+    all6[:, LH] = xyz
+    v6 = np.full((40, 6), 3)
+    v6[:, LH] = views
+    out, counts = fill_hands(all6, v6, fps=30.0)
+    assert counts == {}  # nothing carried towards it (nor from it: nothing is fused after)
+    np.testing.assert_array_equal(out[:, LH], xyz)

@@ -15,7 +15,10 @@ and after. Such a run is treated as unseen.
 
 :func:`fill_gaps` then carries each hand across a gap of at most ``max_frames`` frames in a
 straight line from where it was fused last to where it is fused next, instead of holding
-it. Longer gaps, and gaps at the session's ends, keep the hold.
+it. Longer gaps, and gaps at the session's ends, keep the hold; so do gaps whose far end
+(or near end) is such a short two-view run that cannot be judged, having no fused frame on
+its other side (held-out CMU 131_01: a ghost at 1.55 m on one frame, held to the
+session's end, towards which a 22-frame gap had been carried).
 
 Only gaps where the fusion *held* the hand count: a hand the blob rules placed (at the
 face, at the other hand: ``stages/blob_rules.py``) moved without rays and is kept.
@@ -66,9 +69,24 @@ def _chord(xyz: np.ndarray, lo: int, hi: int, frames: np.ndarray) -> np.ndarray:
     return (1.0 - t) * xyz[lo] + t * xyz[hi]
 
 
+def _lone_runs(views: np.ndarray, held: np.ndarray, max_frames: int, max_views: int) -> list[tuple[int, int]]:
+    """The runs of at most ``max_frames`` frames fused from at most ``max_views`` views
+    with the point held (or the session's edge) on both sides."""
+    n = len(views)
+    out = []
+    for a, b in _runs(views > 0):
+        if b - a > max_frames or np.any(views[a:b] > max_views):
+            continue
+        if (a == 0 or held[a - 1]) and (b >= n or held[b]):
+            out.append((a, b))
+    return out
+
+
 def ghost_runs(xyz: np.ndarray, views: np.ndarray, held: np.ndarray, max_frames: int,
-               max_views: int = GHOST_VIEWS, off_m: float = GHOST_OFF_M) -> list[tuple[int, int]]:
-    """The runs ``(first, stop)`` of a point's frames that are ghosts (see the module).
+               max_views: int = GHOST_VIEWS, off_m: float = GHOST_OFF_M) -> tuple[list, list]:
+    """``(ghosts, unjudged)``: the runs ``(first, stop)`` of a point's frames that are
+    ghosts (see the module), and those that could be but cannot be judged (no frame fused
+    before them or none after: no path to hold them against).
 
     xyz : (F, 3) m; views : (F,) the views each frame's point was fused from (0 = none);
     held : (F,) bool, :func:`held_in_place`.
@@ -77,21 +95,17 @@ def ghost_runs(xyz: np.ndarray, views: np.ndarray, held: np.ndarray, max_frames:
     views = np.asarray(views)
     held = np.asarray(held, dtype=bool)
     fused = views > 0
-    n = len(views)
-    out = []
-    for a, b in _runs(fused):
-        if b - a > max_frames or a == 0 or b >= n or not (held[a - 1] and held[b]):
-            continue
-        if np.any(views[a:b] > max_views):
-            continue
+    ghosts, unjudged = [], []
+    for a, b in _lone_runs(views, held, max_frames, max_views):
         before, after = np.flatnonzero(fused[:a]), np.flatnonzero(fused[b:])
         if len(before) == 0 or len(after) == 0:
+            unjudged.append((a, b))
             continue
         lo, hi = int(before[-1]), b + int(after[0])
         off = np.linalg.norm(xyz[a:b] - _chord(xyz, lo, hi, np.arange(a, b)), axis=1)
         if float(off.max()) > off_m:
-            out.append((a, b))
-    return out
+            ghosts.append((a, b))
+    return ghosts, unjudged
 
 
 def fill_gaps(xyz: np.ndarray, missing: np.ndarray, fused: np.ndarray, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
@@ -129,11 +143,17 @@ def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float 
         held = held_in_place(xyz[:, k], views[:, k])
         fused = views[:, k] > 0
         missing = held.copy()
-        for a, b in ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off):
+        ghosts, unjudged = ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off)
+        for a, b in ghosts:
             missing[a:b] = True
             fused[a:b] = False
             counts[f"ghost:{name}"] = counts.get(f"ghost:{name}", 0) + (b - a)
-        xyz[:, k], filled = fill_gaps(xyz[:, k], missing, fused, gap_frames)
+        # a run that may be a ghost, with no path on one side to tell, is kept as fused but
+        # carries no gap towards itself
+        anchors = fused.copy()
+        for a, b in unjudged:
+            anchors[a:b] = False
+        xyz[:, k], filled = fill_gaps(xyz[:, k], missing, anchors, gap_frames)
         if filled.any():
             counts[f"gap_filled:{name}"] = int(filled.sum())
     return xyz, counts
