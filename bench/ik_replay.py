@@ -2,8 +2,8 @@
 
 For each session folder (made by ``bench/accuracy.py --work DIR`` or by ``blobmocap synth``
 + ``blobmocap process``), the pose stage is fed, frame by frame, what the pipeline fed it,
-read back from ``output/blobs3d.csv`` (the six fused blobs, held ones included, as the
-runner passes them) and ``output/cuffs3d.csv`` (the cuff hints), and its joints are
+read back from ``output/blobs3d.csv`` (the six fused blobs, held ones included) and
+``output/cuffs3d.csv`` (the cuff hints), and its joints are
 compared with ``truth/joints3d.csv``: MPJPE over the 12 limb joints and per-joint medians
 (each column: the mean of the left and right medians, the worse in brackets), per
 session and pooled over all frames. With the runner's own settings (the defaults) it

@@ -852,7 +852,8 @@ class LiveRunner:
         self._free_transport()
         from blobmocap.runtime.checks import warn_session  # noqa: PLC0415
 
-        # blobs never found, the facing never measured, a stature the head contradicts
+        # blobs never found, the facing never measured, a stature the head contradicts, hands
+        # or feet lost before a background that dims to their colour
         warn_session(self.summary, self.head.checks, self.inputs.paths.root / "session.toml", self.inputs.info.height_m,
                      self.inputs.backgrounds, self.inputs.lut)
         self.summary.live = {**self.stats.as_dict(), "cameras": len(self.cams), "workers": len(self.groups),

@@ -349,7 +349,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
             if overlays:
                 kept_rects.append([v.rect for v in per.views])
             summary.frames = f + 1
-        # blobs never found, the facing never measured, a given stature the head contradicts
+        # blobs never found, the facing never measured, a given stature the head contradicts,
+        # hands or feet lost before a background that dims to their colour
         warn_session(summary, graph.head.checks, paths.root / "session.toml", info.height_m, inputs.backgrounds, lut)
         pose_stage = graph.pose
 
