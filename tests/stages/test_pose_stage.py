@@ -165,32 +165,6 @@ def test_nan_goal_holds_the_previous_limb_with_a_flag() -> None:
     np.testing.assert_allclose(third.joints[HINT_JOINTS[1]], hints[1], atol=1e-9)
 
 
-def test_a_hand_held_where_it_was_lost_keeps_its_arm_on_the_moving_body() -> None:
-    rng = np.random.default_rng(25)
-    q0 = plausible_pose(rng)
-    q1 = q0.copy()
-    q1[0:2] += (0.25, 0.1)  # the body steps on
-    lost = blob_centres(forward_kinematics(q0, DIMS))[BLOB_INDEX["left_hand"]]
-    out = {}
-    for on in (False, True):
-        stage = PoseStage().open(DIMS, dataclasses.replace(CONFIG, hold_lost_hands_on_body=on))
-        first = stage.process(blobs3d(blob_centres(forward_kinematics(q0, DIMS))))
-        xyz = blob_centres(forward_kinematics(q1, DIMS))
-        xyz[BLOB_INDEX["left_hand"]] = lost  # the fusion's hold: the last fused point, exactly
-        out[on] = (first, stage.process(blobs3d(xyz, 1)))
-    first, held = out[True]
-    assert "held:left_arm" in held.flags
-    np.testing.assert_array_equal(held.dofs[IDX[0]], first.dofs[IDX[0]])  # the arm's pose on the body
-    _, reaching = out[False]  # off: the arm reaches back to where the hand was lost
-    assert "held:left_arm" not in reaching.flags
-    np.testing.assert_allclose(held.dofs[0:6], reaching.dofs[0:6], atol=1e-12)  # the same body either way
-    wrist = JOINT_INDEX["left_wrist"]
-    carried = np.concatenate([q1[:6], q0[6:]])  # the arm as it was, on the body that moved
-    true_wrist = forward_kinematics(carried, DIMS)[wrist]
-    np.testing.assert_allclose(held.joints[wrist], true_wrist, atol=1e-6)
-    assert np.linalg.norm(reaching.joints[wrist] - true_wrist) > 0.1
-
-
 def test_unknown_torso_or_head_holds_the_root() -> None:
     rng = np.random.default_rng(25)
     q = plausible_pose(rng)

@@ -55,9 +55,7 @@ Per frame (the maths is in :mod:`blobmocap.body.ik`, whose docstring has the geo
    from the previous frame's solution. (The conventions' lat/lon chart has its pole at
    straight down, where legs hang: there longitude turns fast, continuously.)
 5. *Missing data*. A limb with no goal (blob and hint NaN) holds its previous DOFs
-   (body frame: it moves with the root); with ``hold_lost_hands_on_body`` so does an arm
-   whose hand blob repeats the last frame's exactly (the fusion's hold of a hand no view
-   sees); no torso or head blob holds the root and neck;
+   (body frame: it moves with the root); no torso or head blob holds the root and neck;
    before any data a neutral standing pose stands in. ``Pose.flags`` says what was held:
    ``held:root``, ``held:heading``, ``held:<limb>``, ``neutral:<what>``,
    ``clamped:<limb>``, ``hint:<limb>``, ``hint_only:<limb>``, ``unconverged:<limb>``.
@@ -134,7 +132,6 @@ __all__ = [
 
 _LEFT_FOOT, _RIGHT_FOOT = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 _TORSO, _HEAD = BLOB_INDEX["torso"], BLOB_INDEX["head"]
-_HANDS = [BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]]
 _LEFT_WRIST, _RIGHT_WRIST = JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]
 #: Flags of a frame whose wrists are not this frame's (held or neutral root or arms).
 _NOT_THIS_FRAME = frozenset(f"{k}:{w}" for k in ("held", "neutral") for w in ("root", "left_arm", "right_arm"))
@@ -318,10 +315,6 @@ class PoseConfig:
     #: (SESSION/subject.toml's half_span_m); the arm is then this less the breadth (the
     #: slices' or the dims'), split in the dims' ratio, instead of the reach fit's
     arm_half_span_m: float | None = None
-    #: a hand blob that repeats the previous frame's exactly (the fusion holds a hand no
-    #: view sees where it was last seen) counts as unseen: the arm keeps its pose on the
-    #: trunk, which turns and walks on, instead of reaching back to where the hand was lost
-    hold_lost_hands_on_body: bool = False
     fit_sigma_m: float = 0.04
     arm_reach_flexion_rad: float = 0.0
     estimate_every_s: float = 0.5
@@ -439,9 +432,6 @@ class PoseConfig:
 #: ``leg_offset_from_floor``: measurements in place of the prior, chosen on the randomised
 #: draws and checked on two more sets of them, the four clips and the held-out ones
 #: (docs/accuracy-notes.md, "The knees, the wrists and the ankles measured").
-#: ``hold_lost_hands_on_body``: what a lost hand does live, and offline past the gaps
-#: stages/hand_gaps.py carries (docs/accuracy-notes.md, "The hands across the frames no
-#: view saw them").
 IMAGE_SETTINGS: dict = {
     "estimate_torso_blob": True,
     "estimate_dims": True,
@@ -461,7 +451,6 @@ IMAGE_SETTINGS: dict = {
     "hand_blob_from_reach": True,
     "leg_offset_from_floor": True,
     "shank_swivel_weight": 0.5,
-    "hold_lost_hands_on_body": True,
 }
 
 
@@ -591,7 +580,6 @@ class PoseStage:
         self._pelvis = np.zeros(3)  # previous pelvis, m world
         self._lengths: list[float] = []  # head-torso blob distances for _torso_below_neck
         self._below: float | None = None
-        self._hands_in: np.ndarray | None = None  # (2, 3) the last frame's hand blobs as given
         self.last_flags: tuple[str, ...] = ()
         self._headings: list | None = None  # calibrate's heading pass: each frame's own forward, world
         self._forward_now: np.ndarray | None = None
@@ -879,14 +867,6 @@ class PoseStage:
         if torso is not None:
             xyz = xyz.copy()
             xyz[_TORSO] = torso
-        if self.config.hold_lost_hands_on_body:
-            hands_in = xyz[_HANDS].copy()
-            if self._hands_in is not None:
-                held = np.all(hands_in == self._hands_in, axis=1)  # NaN compares False
-                if held.any():
-                    xyz = xyz.copy()
-                    xyz[np.asarray(_HANDS)[held]] = np.nan
-            self._hands_in = hands_in
         if hints is not None:
             hints = np.asarray(hints, dtype=np.float64)
             if hints.shape != (_N_HINTS, 3):
