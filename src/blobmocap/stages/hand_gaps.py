@@ -6,7 +6,8 @@ hand that is the right thing live, where the future is unknown; offline it is no
 hidden behind the trunk for half a second stays where it was lost while the body walks
 on, and with three cameras a hidden hand often comes back for a frame as a *ghost*: two
 rays that meet by chance (one through the other hand, say), fused once and then held for
-the rest of the gap (randomised draw 11 of seed 0: the left hand 50 cm off on 13 frames).
+the rest of the gap. (The cases and figures: docs/accuracy-notes.md, "The hands across the
+frames no view saw them".)
 
 :func:`ghost_runs` finds such points: a run of at most ``max_frames`` frames fused from
 only two views (with two rays there is nothing to check them against), held on both sides,
@@ -17,8 +18,7 @@ and after. Such a run is treated as unseen.
 straight line from where it was fused last to where it is fused next, instead of holding
 it. Longer gaps, and gaps at the session's ends, keep the hold; so do gaps whose far end
 (or near end) is such a short two-view run that cannot be judged, having no fused frame on
-its other side (held-out CMU 131_01: a ghost at 1.55 m on one frame, held to the
-session's end, towards which a 22-frame gap had been carried).
+its other side (a ghost held to the session's end would draw the gap towards itself).
 
 Only gaps where the fusion *held* the hand count: a hand the blob rules placed (at the
 face, at the other hand: ``stages/blob_rules.py``) moved without rays and is kept.
@@ -40,9 +40,8 @@ __all__ = ["GHOST_MAX_S", "GHOST_OFF_M", "GHOST_VIEWS", "MAX_GAP_S", "fill_gaps"
 GHOST_MAX_S = 0.1
 #: the most views a ghost is fused from
 GHOST_VIEWS = 2
-#: m (1.70 m subject): how far off the path before and after a ghost lies (a hand's
-#: length and a half: a hand fused from two views is within 10 cm of the truth on 90 % of
-#: its frames, docs/accuracy-notes.md)
+#: m (1.70 m subject): how far off the path before and after a ghost lies (about a hand's
+#: length and a half; beyond a two-view fusion's own error, docs/accuracy-notes.md)
 GHOST_OFF_M = 0.15
 #: s: the longest gap carried in a straight line (about a walk's arm swing)
 MAX_GAP_S = 1.0
