@@ -95,8 +95,8 @@ def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, l
     colour (the module's docstring)."""
     n = checks.frames
     share = checks.unlocated / n
-    often = [b for b, name in enumerate(BLOBS) if BLOB_CLASS[name] != "shirt" and name != "head"
-             and checks.seen_2d[b] and share[b] > UNSEEN_SHARE]
+    limbs = [BLOB_INDEX[name] for name in ("left_hand", "right_hand", "left_foot", "right_foot")]
+    often = [b for b in limbs if checks.seen_2d[b] and share[b] > UNSEEN_SHARE]
     if not often or not backgrounds or lut is None:
         return
     looks = {cam: shadow_lookalikes(bg, lut) for cam, bg in backgrounds.items()}

@@ -64,7 +64,8 @@ def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m:
     the paths continuous, and with ``headings`` (the pose stage's, (F, 3)) the hands
     where they can be."""
     from blobmocap.stages.associate import PAIR_ROWS, AssociateConfig  # noqa: PLC0415
-    from blobmocap.stages.label_continuity import continuous_labels, lone_point_runs, misplaced_hands  # noqa: PLC0415
+    from blobmocap.stages.label_continuity import (  # noqa: PLC0415
+        continuous_labels, lone_point_runs, misplaced_hands, true_runs)
 
     out = []
     if not b3:
@@ -87,6 +88,5 @@ def continuity_relabels(b3: list, headings: np.ndarray | None = None, stature_m:
         fi, fj = np.where(swap, views[:, j] > 0, views[:, i] > 0), np.where(swap, views[:, i] > 0, views[:, j] > 0)
         for a, b in lone_point_runs(li, lj, fi, fj):
             swap[a:b] = ~swap[a:b]
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], swap.astype(np.int8), [0]])))
-        out.extend((pair, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]))
+        out.extend((pair, a, b) for a, b in true_runs(swap))
     return out

@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from blobmocap.conventions import BLOB_INDEX
+from blobmocap.conventions import BLOB_INDEX, BLOBS
+from blobmocap.stages.label_continuity import true_runs
 
 __all__ = ["GHOST_MAX_S", "GHOST_OFF_M", "GHOST_VIEWS", "MAX_GAP_S", "fill_gaps", "fill_hands", "ghost_runs", "held_in_place"]
 
@@ -58,11 +59,6 @@ def held_in_place(xyz: np.ndarray, views: np.ndarray) -> np.ndarray:
     return (np.asarray(views) == 0) & same
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
 def _chord(xyz: np.ndarray, lo: int, hi: int, frames: np.ndarray) -> np.ndarray:
     t = ((frames - lo) / (hi - lo))[:, None]
     return (1.0 - t) * xyz[lo] + t * xyz[hi]
@@ -73,7 +69,7 @@ def _lone_runs(views: np.ndarray, held: np.ndarray, max_frames: int, max_views: 
     with the point held (or the session's edge) on both sides."""
     n = len(views)
     out = []
-    for a, b in _runs(views > 0):
+    for a, b in true_runs(views > 0):
         if b - a > max_frames or np.any(views[a:b] > max_views):
             continue
         if (a == 0 or held[a - 1]) and (b >= n or held[b]):
@@ -115,7 +111,7 @@ def fill_gaps(xyz: np.ndarray, missing: np.ndarray, fused: np.ndarray, max_frame
     missing, fused = np.asarray(missing, dtype=bool), np.asarray(fused, dtype=bool)
     filled = np.zeros(len(out), dtype=bool)
     n = len(out)
-    for a, b in _runs(missing):
+    for a, b in true_runs(missing):
         lo, hi = a - 1, b
         if b - a > max_frames or lo < 0 or hi >= n or not (fused[lo] and fused[hi]):
             continue
@@ -138,7 +134,7 @@ def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float 
     off = GHOST_OFF_M * stature_m / 1.70
     counts: dict[str, int] = {}
     for k in _HANDS:
-        name = "left_hand" if k == _HANDS[0] else "right_hand"
+        name = BLOBS[k]
         held = held_in_place(xyz[:, k], views[:, k])
         fused = views[:, k] > 0
         missing = held.copy()

@@ -34,10 +34,16 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["LONE_MARGIN_M", "SIDE_CLEAR_M", "SIDE_COST_M", "SIDE_MIN_FRAMES", "SIDE_SHARE", "SWITCH_COST_M",
-           "continuous_labels", "lone_point_runs", "misplaced_hands", "side_relabels"]
+           "continuous_labels", "lone_point_runs", "misplaced_hands", "side_relabels", "true_runs"]
 
 #: m per exchanged frame: what a frame's exchange must save in path length
 SWITCH_COST_M = 0.05
+
+
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs ``(first, stop)`` of consecutive True frames of the (F,) ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, dtype=np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 #: m per frame whose labelling puts a hand where it cannot be (continuous_labels' wrong)
 SIDE_COST_M = 0.10
 
@@ -125,8 +131,7 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
     out = np.where(last >= 0, out[np.maximum(last, 0)], False)
     if max_run is not None:
         votes = np.zeros(n) if wrong is None else np.where(ok, np.asarray(wrong, dtype=np.float64), 0.0)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], out.astype(np.int8), [0]])))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in true_runs(out):
             w, r = int(np.sum(votes[a:b] > 0)), int(np.sum(votes[a:b] < 0))
             if b - a > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
                 out[a:b] = False
@@ -206,8 +211,7 @@ def lone_point_runs(left: np.ndarray, right: np.ndarray, fused_left: np.ndarray,
     n = len(left)
     alone = fl ^ fr
     out = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], alone.astype(np.int8), [0]])))
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(alone):
         own_left = fl[a:b]
         if not (own_left.all() or not own_left.any()):
             continue  # the lone point changes label inside the run: leave it
