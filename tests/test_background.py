@@ -85,6 +85,32 @@ def test_shadow_suppression_can_be_turned_off():
     assert mask[sy0:sy1, sx0:sx1].mean() > 0.99  # a 40 % dimming is far beyond the noise
 
 
+@pytest.mark.parametrize("pre_test", [True, False])
+def test_pixels_marked_not_shadow_are_kept(pre_test):
+    """``not_shadow`` keeps the shadow's pixels it marks (the left half) and only those,
+    in the whole frame and in a window, with the integer pre-test and without."""
+    rng = np.random.default_rng(5)
+    base = room()
+    model = learn_background([shoot(base, rng)])
+    frame = shoot(scene(base), rng)
+    keep = np.zeros(base.shape[:2], bool)
+    keep[:, :70] = True
+    sx0, sy0, sx1, sy1 = SHADOW
+    if not pre_test:
+        object.__setattr__(model, "_pre_ok", False)
+    try:
+        mask = foreground_mask(model, frame, not_shadow=keep, open_px=0)
+        assert mask[sy0 + 1 : sy1 - 1, sx0 + 1 : 70].mean() > 0.99
+        assert mask[sy0:sy1, 72:sx1].mean() < 0.01
+        win = (10, 140, 200, 230)
+        part = foreground_mask(model, frame[140:230, 10:200], window=win, not_shadow=keep[140:230, 10:200], open_px=0)
+        np.testing.assert_array_equal(part, mask[140:230, 10:200])
+        with pytest.raises(ValueError, match="not_shadow"):
+            foreground_mask(model, frame, not_shadow=keep[:10])
+    finally:
+        object.__setattr__(model, "_pre_ok", True)
+
+
 @pytest.mark.parametrize("n_images", [1, 2, 5])
 def test_false_positive_rate_on_a_fresh_empty_frame(n_images):
     rng = np.random.default_rng(3)

@@ -261,6 +261,7 @@ def foreground_mask(
     shadow_ratio: tuple[float, float] = SHADOW_RATIO,
     shadow_chroma_tol: float = SHADOW_CHROMA_TOL,
     open_px: int = OPEN_PX,
+    not_shadow: np.ndarray | None = None,
 ) -> np.ndarray:
     """Foreground pixels of one frame (METHOD.md §3 step 1).
 
@@ -273,6 +274,9 @@ def foreground_mask(
     shadow_ratio, shadow_chroma_tol : the shadow test (SHADOW_RATIO, SHADOW_CHROMA_TOL);
         ``shadow_ratio=None`` turns shadow suppression off.
     open_px : side of the opening's square element, px (0 or 1: no opening).
+    not_shadow : optional (H, W) bool (the window's shape with ``window``): pixels the
+        shadow test must not drop (Track2D: body colours where no shadow of the subject
+        can fall, see ``stages/track2d.py``).
     Returns (H, W) bool (the window's shape with ``window``).
 
     A pixel I with background colour B is *changed* when |I − B|² > (k·sigma)². It is a
@@ -281,7 +285,9 @@ def foreground_mask(
     chromaticity distortion, sqrt(|I|² − (I·B)² / |B|²)) is at most
     sqrt((SHADOW_NOISE_K sigma)² + (shadow_chroma_tol alpha|B|)²). Darker than 0.4 is not a soft shadow but likely
     dark cloth. A colour close to a dimmed background (unsaturated skin before a grey
-    wall) can still be lost to this test — the price of dropping the subject's shadows;
+    wall) can still be lost to this test — the price of dropping the subject's shadows
+    (Track2D keeps such pixels of the upper body's colours where no shadow of the subject
+    can fall, through ``not_shadow``);
     the studio's grey floor and off-white walls keep skin at about 0.14-0.25 relative
     chromaticity distortion, well outside the tolerance.
 
@@ -295,6 +301,8 @@ def foreground_mask(
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.shape != (h, w, 3):
         raise ValueError(f"image: expected {(h, w, 3)} uint8 BGR, got {img.shape} {img.dtype}")
+    if not_shadow is not None and np.shape(not_shadow) != (h, w):
+        raise ValueError(f"not_shadow: expected {(h, w)} bool, got {np.shape(not_shadow)}")
     mask = np.zeros((h, w), np.uint8)
     if model._pre_ok:
         # Candidates: some channel of |I - round(B)| above its bound (BGRA planes: one
@@ -321,7 +329,10 @@ def foreground_mask(
         d2 = (ii - np.float32(2.0) * ib) + bb  # |I - B|², as the full-frame formula
         keep = d2 > px[:, 5]
         if shadow_ratio is not None:
-            keep &= ~_is_shadow(ii, ib, bb, px[:, 7], shadow_ratio, shadow_chroma_tol)
+            shade = _is_shadow(ii, ib, bb, px[:, 7], shadow_ratio, shadow_chroma_tol)
+            if not_shadow is not None:
+                shade &= ~np.take(np.asarray(not_shadow, dtype=bool).ravel(), local)
+            keep &= ~shade
         mask.ravel()[local] = keep.view(np.uint8)
     else:
         # Bounds below zero (a threshold under ~0.9 DN): the float test on every pixel.
@@ -335,7 +346,10 @@ def foreground_mask(
         keep = np.ones(sel.size, bool)
         if shadow_ratio is not None and sel.size:
             noise2 = np.take(model._pixels[:, 7], np.take(model._index[wy0:wy1, wx0:wx1], sel))
-            keep = ~_is_shadow(ii.ravel()[sel], ib.ravel()[sel], bb.ravel()[sel], noise2, shadow_ratio, shadow_chroma_tol)
+            shade = _is_shadow(ii.ravel()[sel], ib.ravel()[sel], bb.ravel()[sel], noise2, shadow_ratio, shadow_chroma_tol)
+            if not_shadow is not None:
+                shade &= ~np.take(np.asarray(not_shadow, dtype=bool).ravel(), sel)
+            keep = ~shade
         mask.ravel()[sel] = keep.view(np.uint8)
     if open_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _open_kernel(open_px))

@@ -528,7 +528,8 @@ def test_kernel_foreground_matches_foreground_mask(rendered):
         for win in ((0, 0, 320, 240), (60, 20, 260, 240), (101, 7, 233, 199)):
             x0, y0, x1, y1 = win
             want = foreground_mask(bg, small[y0:y1, x0:x1], window=None if win == (0, 0, 320, 240) else win)
-            cls, rect, runs = _kernels.find_body(img.reshape(480, -1), 2, x0, y0, x1, y1, *tr._bg_args)
+            cls, rect, runs = _kernels.find_body(img.reshape(480, -1), 2, x0, y0, x1, y1, *tr._bg_args, tr._floor_k, tr._no_near,
+                                                 tr._reach2, tr._unshaded)
             np.testing.assert_array_equal(_kernels.runs_to_mask(runs, y1 - y0, x1 - x0), want)
             r = bounding_rect(want, gap_px=tr._gap)
             assert (rect if rect[2] else None) == (None if r is None else tuple(r))
@@ -594,3 +595,113 @@ def test_associate_kernels_agree_with_numpy(rendered):
     for f, imgs in enumerate(zip(*frames)):
         pipe.process(f, f * 33_333, list(imgs))
     assert len(seen) == len(frames[0]) and max(seen) >= 4  # hands and feet were associated
+
+
+# ----------------------------------------------------------------- a hand before a shadow-like floor
+
+#: the left hand's patch of background (full-resolution px, x0, y0, x1, y1): a colour that,
+#: dimmed by 0.9, is the hand's colour as drawn there
+_LOOKALIKE_BOX = (372, 202, 432, 262)
+
+
+def _lookalike(img: np.ndarray, seed: int, masks: dict | None = None) -> np.ndarray:
+    """``img`` with the room's pixels in _LOOKALIKE_BOX painted the hand's colour / 0.9
+    (a floor whose tiles dim to skin), with the sensor's noise."""
+    rng = np.random.default_rng(seed + 1000)
+    x0, y0, x1, y1 = _LOOKALIKE_BOX
+    shade = 0.75 + 0.25 * np.arange(x0, x1, dtype=np.float32) / W  # render()'s ramp
+    tile = np.array(bgr("skin"), np.float32)[None, None, :] * shade[None, :, None] / 0.9
+    tile = tile + rng.normal(0, NOISE_DN, (y1 - y0, x1 - x0, 3))
+    out = img.copy()
+    room_px = np.ones((y1 - y0, x1 - x0), bool)
+    for m in (masks or {}).values():
+        room_px &= ~m[y0:y1, x0:x1]
+    part = out[y0:y1, x0:x1]
+    part[room_px] = np.clip(np.rint(tile), 0, 255).astype(np.uint8)[room_px]
+    return out
+
+
+@pytest.fixture(scope="module")
+def lookalike_background():
+    shots = [cv2.resize(_lookalike(render(None, seed=s)[0], s), (320, 240), interpolation=cv2.INTER_AREA)
+             for s in (1, 2, 3)]
+    return learn_background(shots)
+
+
+def _floor_map(m_per_px: float) -> np.ndarray:
+    """A floor seen straight from above: internal pixel (x, y) at (x, y) * m_per_px."""
+    yy, xx = np.mgrid[0:240, 0:320].astype(np.float32)
+    return np.dstack([xx, yy]) * np.float32(m_per_px)
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_a_hand_before_a_floor_that_dims_to_skin(lut, lookalike_background, kernel):
+    """A hand before a background whose colour, dimmed, is skin is a 'shadow' to the
+    background test. Where no shadow of the subject can fall (its floor point farther
+    than shadow_reach_m from the feet) it is the body: found from the second frame on
+    (the first has no feet predicted yet). Without floor points, or with the feet within
+    reach, it stays lost; the other blobs are found."""
+    frames = []
+    for f in range(3):
+        img, masks = render(default_body(), seed=60 + f)
+        frames.append((_lookalike(img, 60 + f, masks), masks))
+    lh = BLOB_INDEX["left_hand"]
+
+    def run(**kw):
+        floor = kw.pop("floor", None)
+        tr = Track2D().open("cam0", SIZE, lut, lookalike_background, Track2DConfig(kernel=kernel, **kw),
+                            floor_xy=floor)
+        return [tr.process(f, f, img).blobs for f, (img, _) in enumerate(frames)]
+
+    # the hand ~95 internal px from the feet: 1.9 m at 2 cm a pixel, under 0.5 m at 5 mm
+    lost = run()
+    assert all(b.count[lh] == 0 for b in lost)
+    far = run(floor=_floor_map(0.02))
+    assert far[0].count[lh] == 0  # no feet predicted on the first frame: a shadow anywhere
+    for b, (_, masks) in zip(far[1:], frames[1:]):
+        got, want = to_internal(b.uv[lh]), to_internal(centroid(masks["left_hand"]))
+        assert np.linalg.norm(got - want) <= 1.0 and b.count[lh] >= 6
+    assert all(b.count[lh] == 0 for b in run(floor=_floor_map(0.005)))  # within 0.5 m of the feet
+    assert all(b.count[lh] == 0 for b in run(floor=_floor_map(0.02), shadow_reach_m=None))
+    for b, (_, masks) in zip(far[1:], frames[1:]):  # (the first frame's lone hand is labelled by heuristics)
+        for name in ("head", "right_hand", "left_foot", "right_foot"):
+            got, want = to_internal(b.uv[BLOB_INDEX[name]]), to_internal(centroid(masks[name]))
+            assert np.linalg.norm(got - want) <= 1.0, name
+
+
+def test_kernels_agree_before_a_floor_that_dims_to_skin(lut, lookalike_background):
+    """find_body's floor-point rule against the numpy path's (Track2D._not_shadow), with
+    the feet predicted by the tracker and handed in, some out of the image or lost."""
+    frames = []
+    for f in range(6):
+        body = default_body(dx=4 * f)
+        img, masks = render(body, seed=70 + f)
+        frames.append(_lookalike(img, 70 + f, masks))
+    floor = _floor_map(0.02)
+    floor[:40] = np.nan  # pixels whose rays never meet the floor
+    rng = np.random.default_rng(3)
+    priors = []
+    for f in range(len(frames)):
+        p = np.full((len(BLOBS), 2), np.nan)
+        p[BLOB_INDEX["left_foot"]] = (346 + 4 * f, 418) + rng.normal(0, 3, 2)
+        if f % 3 == 1:
+            p[BLOB_INDEX["right_foot"]] = (900.0, 418.0)  # outside the image
+        priors.append(p if f % 2 else None)
+    kept = 0
+    for reach in (1.0, 1.5):
+        fast = Track2D().open("cam0", SIZE, lut, lookalike_background, Track2DConfig(kernel="numba", shadow_reach_m=reach),
+                              floor_xy=floor)
+        ref = Track2D().open("cam0", SIZE, lut, lookalike_background, Track2DConfig(kernel="numpy", shadow_reach_m=reach),
+                             floor_xy=floor)
+        for f, img in enumerate(frames):
+            got = fast.process(f, f, img, priors[f])
+            assert_same_tracked(got, ref.process(f, f, img, priors[f]), f"frame {f}")
+            kept += int(got.blobs.count[BLOB_INDEX["left_hand"]] > 0)
+    assert kept >= 4  # the rule was exercised: the hand before the lookalike found
+
+
+def test_floor_map_is_checked(lut, background):
+    with pytest.raises(ValueError, match="floor_xy"):
+        Track2D().open("cam0", SIZE, lut, background, floor_xy=np.zeros((10, 10, 2), np.float32))
+    with pytest.raises(ValueError, match="shadow_reach_m"):
+        Track2D().open("cam0", SIZE, lut, background, Track2DConfig(shadow_reach_m=-1.0))

@@ -153,6 +153,18 @@ class Camera:
             & (pts[:, 1] < h - 0.5 - margin)
         )
 
+    def floor_points(self) -> np.ndarray:
+        """(H, W, 2) float32 world (x, y), m, where each pixel's ray meets the floor
+        (z = 0); NaN where it does not (a ray level with or rising above the horizon)."""
+        h, w = self.size
+        vv, uu = np.mgrid[0:h, 0:w]
+        origins, d = self.rays(np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -origins[:, 2] / d[:, 2]
+        s[~(s > 0)] = np.nan  # the floor behind the camera, or never met
+        xy = origins[:, :2] + s[:, None] * d[:, :2]
+        return xy.reshape(h, w, 2).astype(np.float32)
+
     def scaled(self, factor: float) -> "Camera":
         """The same camera for an image resized by ``factor`` (e.g. 0.5 for 640→320).
 

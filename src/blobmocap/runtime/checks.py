@@ -11,9 +11,11 @@ no single frame shows:
 * a hand or foot not located in 3-D on more than ``UNSEEN_SHARE`` of the frames where some
   camera's background, dimmed as a shadow dims it, has that blob's colour over at least
   ``LOOKALIKE_SHARE`` of its pixels (:func:`shadow_lookalikes`): the foreground test takes
-  such a hand before such a floor for the subject's shadow (background.foreground_mask),
-  and the limb is held or guessed there. (A hand hidden behind the trunk or clasped in the
-  other is unseen as often, and is not warned about: it has no such cause.)
+  such a hand before such a floor for the subject's shadow (background.foreground_mask;
+  the 2-D tracker keeps a hand there only where no shadow of the subject can fall,
+  Track2DConfig.shadow_reach_m), and the limb is held or guessed there. (A hand hidden
+  behind the trunk or clasped in the other is unseen as often, and is not warned about:
+  it has no such cause.)
 
 :class:`SessionChecks` is fed by the graph's head (``Head.perceive``) on every frame, so
 that the offline and the live runner (and any other driving the head) share it;

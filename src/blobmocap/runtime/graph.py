@@ -77,7 +77,9 @@ class TrackNode:
 
         cfg = Track2DConfig(internal_width=settings.internal_width, kernel=settings.kernel)
         self.camera = camera
-        self.tracker = Track2D().open(camera.name, camera.size, lut, background, cfg, fps=settings.fps)
+        # where each internal pixel's ray meets the floor: where the subject's shadows can be
+        floor = camera.scaled(settings.internal_width / camera.size.width).floor_points()
+        self.tracker = Track2D().open(camera.name, camera.size, lut, background, cfg, fps=settings.fps, floor_xy=floor)
         return self
 
     def process(self, view: ViewFrame):

@@ -127,7 +127,7 @@ def _load_u32(typingctx, arr, idx):
 
 @_jit
 def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre, shadow,
-              lo, hi, tol2, open_px, gap, table, bits, remap, use_remap):
+              lo, hi, tol2, open_px, gap, table, bits, remap, use_remap, floor, near, near_r2, unshaded):
     """§3 step 1 in one window: foreground, its bounding rectangle, colour classes.
 
     image : (H·f, W·f·3) uint8, the BGR frame with a row's pixels side by side: the
@@ -142,6 +142,11 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
     gap : px, background.bounding_rect's grouping distance.
     table : ``lut_table``'s table, bits the ColourLUT's bits; remap : (K + 1,) int8 LUT
         class → COLOR_CLASSES class (index cls + 1), applied when use_remap.
+    floor : (H, W, 2) float32, each pixel's floor point (Track2D's floor map); near :
+        (K, 2) float32 the feet's floor points; near_r2 : float32 m²; unshaded : (K + 1,)
+        bool per LUT class (index cls + 1). With K > 0, a shadow-like pixel of an
+        ``unshaded`` class whose floor point is farther than sqrt(near_r2) from every one
+        of ``near`` (or has none) is kept (Track2D's ``_not_shadow``).
 
     Returns (cls, rect, runs): rect (x0, y0, x1, y1) window px, bounding_rect's (x1 == 0:
     no foreground); cls (y1 - y0, x1 - x0) int8 the class of each foreground pixel of
@@ -247,6 +252,18 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                 cd2 = ii - ib * alpha
                 t2 = pixels[i, 7] + tol2 * (alpha * alpha) * bb
                 keep = not ((alpha >= lo) & (alpha <= hi) & (cd2 <= t2))
+                if not keep and near.shape[0] > 0:
+                    fx = floor[my, wx0 + x, 0]
+                    fy = floor[my, wx0 + x, 1]
+                    close = False
+                    for k in range(near.shape[0]):
+                        dx = fx - near[k, 0]
+                        dy = fy - near[k, 1]
+                        if dx * dx + dy * dy <= near_r2:
+                            close = True
+                    if not close:
+                        kc = table[_lut_index(_load_u32(q, 4 * x), bits)]
+                        keep = unshaded[kc + 1]
             if keep:
                 if x == last:
                     re[nr - 1] = x + 1
@@ -1365,11 +1382,11 @@ def track_view(cls, rx0, ry0, rx1, ry1, rect, prior, prev, vel, usual, params, i
 @_jit
 def track_frame(image, factor, int_w, int_h, last, margin, edge,
                 model, pixels, model_w, use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap,
-                prior, prev, vel, usual, params, ids, span_lo, span_hi, trunk_lo, trunk_hi):
+                floor, near, near_r2, unshaded, prior, prev, vel, usual, params, ids, span_lo, span_hi, trunk_lo, trunk_hi):
     """Track2D.process of one frame on the numba path: find_body in the window around the
     last rectangle, or the whole frame (Track2D._find_body's rules), then track_view.
 
-    image, factor and the arguments from model to use_remap: find_body's; int_w, int_h:
+    image, factor and the arguments from model to unshaded: find_body's; int_w, int_h:
     the internal size; last : (4,) int64 the last rectangle (x1 <= 0: none); margin : the
     window's margin (< 0: always the whole frame); edge : Track2D._edge. The arguments
     from prior on: track_view's.
@@ -1388,7 +1405,8 @@ def track_frame(image, factor, int_w, int_h, last, margin, edge,
         wy1 = last[3] + margin if last[3] + margin < int_h else int_h
         if not (wx0 == 0 and wy0 == 0 and wx1 == int_w and wy1 == int_h):
             cls, r, _ = find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre, shadow,
-                                  lo, hi, tol2, open_px, gap, table, bits, remap, use_remap)
+                                  lo, hi, tol2, open_px, gap, table, bits, remap, use_remap, floor, near, near_r2,
+                                  unshaded)
             if r[2] != 0:
                 ax0, ay0, ax1, ay1 = r[0] + wx0, r[1] + wy0, r[2] + wx0, r[3] + wy0
                 # the window stands for the whole frame unless the rectangle comes within
@@ -1398,7 +1416,8 @@ def track_frame(image, factor, int_w, int_h, last, margin, edge,
                 windowed = found
     if not found:
         cls, r, _ = find_body(image, factor, np.int64(0), np.int64(0), int_w, int_h, model, pixels, model_w,
-                              use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap)
+                              use_pre, shadow, lo, hi, tol2, open_px, gap, table, bits, remap, use_remap, floor, near,
+                              near_r2, unshaded)
         found = r[2] != 0
         ax0, ay0, ax1, ay1 = r[0], r[1], r[2], r[3]
     rect = np.empty(4, np.int64)

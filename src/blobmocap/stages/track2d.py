@@ -2,7 +2,10 @@
 
 Per frame, at the seed's internal resolution (320x240 by default):
 
-1. background subtraction and the foreground's bounding rectangle;
+1. background subtraction and the foreground's bounding rectangle. **[our choice]** The
+   subject's shadows fall round the feet: a pixel of the upper body's colours that the
+   test takes for a shadow is kept where its ray meets the floor farther than
+   ``shadow_reach_m`` from the feet as predicted (a hand before a floor that dims to skin);
 2. a low-resolution pass (every 2nd pixel) of colour identification in the rectangle:
    the torso (shirt) centroid and a rough body region. **[our choice]** The centroid is
    taken after a binary opening wider than a sleeve and narrower than the trunk
@@ -56,6 +59,10 @@ SOCKS = COLOR_CLASSES.index("socks")
 
 _SKIN_BLOBS = (BLOB_INDEX["head"], BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"])
 _SOCK_BLOBS = (BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"])
+#: Track2DConfig.shadow_reach_m keeps the upper body's colours only: the feet and the
+#: lower legs stand next to their own shadows, within reach, where the rule cannot help
+#: them, and the edge of a shadow on a floor that dims to their colour would pass for them.
+_UNSHADED_CLASSES = (SKIN, SHIRT)
 #: Cuff points, in this order; each is next to the blob of the same index in _CUFF_OF.
 CUFFS: tuple[str, ...] = ("left_wrist", "right_wrist", "left_ankle", "right_ankle")
 _CUFF_OF = (BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"], BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"])
@@ -126,6 +133,14 @@ class Track2DConfig:
     #: sleeves no longer pull the centroid up and back. 0 = off (the seed's centroid).
     #: bench/accuracy.py, pooled MPJPE: off 5.58 cm, 5 px 5.24, 7 px 5.23.
     trunk_open_px: int = 7
+    #: m: the subject's own shadows fall within this of the feet (contact shadows, and
+    #: shadows under a room's overhead lights). Farther out, a pixel of a body colour that
+    #: the background test takes for a shadow (a dimmed copy of the background) is the
+    #: body: a hand before a floor whose tiles dim to skin [our choice]. (Skin and shirt
+    #: only: the feet and the shins are always within reach of their own shadows.) Needs the view's
+    #: floor points (``Track2D.open``'s ``floor_xy``) and a predicted foot in the view;
+    #: None: a shadow anywhere.
+    shadow_reach_m: float | None = 1.0
     #: "numba": the per-pixel work in compiled kernels (stages/_kernels.py); "numpy": the
     #: same decisions with numpy and OpenCV calls (the reference; the outputs are equal).
     kernel: str = "numba"
@@ -348,11 +363,14 @@ class Track2D:
         self._open = False
 
     def open(self, camera_name: str, image_size, lut, background, config: Track2DConfig = Track2DConfig(), *,
-             fps: float = 30.0) -> "Track2D":
+             fps: float = 30.0, floor_xy: np.ndarray | None = None) -> "Track2D":
         """camera_name: the view; image_size: ImageSize of the full-resolution frames;
         lut: a colour.ColourLUT; background: a background.BackgroundModel learnt at the
         internal resolution; fps: the session's frame rate, which turns the config's
-        speeds into the per-frame gates (``gate_px``, ``max_jump_px``, ``window_px``)."""
+        speeds into the per-frame gates (``gate_px``, ``max_jump_px``, ``window_px``);
+        floor_xy: optional (H, W, 2) world (x, y) m where each internal pixel's ray meets
+        the floor (``Camera.floor_points`` of the camera scaled to the internal size),
+        for ``config.shadow_reach_m``."""
         from blobmocap.background import GAP_FRAC, OPEN_PX  # noqa: PLC0415
 
         fps = session_fps(fps, "Track2D.open")
@@ -378,6 +396,17 @@ class Track2D:
                 f"background: expected a model of the internal size {self.int_w}x{self.int_h}, "
                 f"got {background.mean.shape[1]}x{background.mean.shape[0]}"
             )
+        reach = config.shadow_reach_m
+        if reach is not None and not (math.isfinite(reach) and reach > 0):
+            raise ValueError(f"config.shadow_reach_m: expected None or a distance > 0 (m), got {reach!r}")
+        self._floor = None
+        if floor_xy is not None and reach is not None:
+            floor_xy = np.ascontiguousarray(floor_xy, dtype=np.float32)
+            if floor_xy.shape != (self.int_h, self.int_w, 2):
+                raise ValueError(f"floor_xy: expected ({self.int_h}, {self.int_w}, 2), got {floor_xy.shape}")
+            self._floor = floor_xy
+        self._reach2 = np.float32(reach * reach if reach is not None else 0.0)
+        self._no_near = np.zeros((0, 2), np.float32)
         self.lut = lut
         # the LUT's class order is the colour model's; the tracker works in COLOR_CLASSES
         # order (index -1 → slot 0 of this map stays "unknown")
@@ -386,6 +415,7 @@ class Track2D:
             if name in COLOR_CLASSES:
                 self._remap[i + 1] = COLOR_CLASSES.index(name)
         self._identity = bool(np.array_equal(self._remap[1:], np.arange(len(lut.classes))))
+        self._unshaded = np.isin(self._remap, _UNSHADED_CLASSES)  # per LUT class + 1
         self.bg = background
         self.prev = np.full((len(BLOBS), 2), np.nan)  # internal px
         self.vel = np.zeros((len(BLOBS), 2))
@@ -476,6 +506,8 @@ class Track2D:
             ids[i] = v
         self._ids = ids
         self._no_prior = np.zeros((0, 2))
+        # find_body's floor map (a placeholder without one: then ``near`` is always empty)
+        self._floor_k = self._floor if self._floor is not None else np.full((1, 1, 2), np.nan, np.float32)
         self._no_rect = np.zeros(4, np.int64)
         self._margin_k = -1 if self._margin is None else int(self._margin)
         # Warm-up: the same argument types as in process (C-contiguous arrays, ints, bools),
@@ -489,6 +521,7 @@ class Track2D:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*[Cc]ache.*", category=numba_warning())
             _kernels.track_frame(tiny, f, 1, 1, self._no_rect, self._margin_k, self._edge, *self._bg_args,
+                                 self._floor_k, self._no_near, self._reach2, self._unshaded,
                                  self._no_prior, np.full((nb, 2), np.nan), np.zeros((nb, 2)), np.full(nb, np.nan),
                                  self._params, self._ids, self._span_lo, self._span_hi, self._trunk_lo,
                                  self._trunk_hi)
@@ -515,22 +548,58 @@ class Track2D:
         blobs = Blobs2D(frame, t_us, self.name, np.full((nb, 2), np.nan), np.zeros(nb, np.int64), np.zeros(nb), flags)
         return Tracked2D(blobs, np.full((4, 2), np.nan), np.zeros(4, np.int64), None)
 
-    def _find_body(self, image: np.ndarray):
+    def _feet_on_floor(self, prior_uv: np.ndarray | None) -> np.ndarray:
+        """(K, 2) float32 world (x, y) m: the floor points under the feet as predicted in
+        this view (``prior_uv`` where finite, else the tracker's own prediction), round
+        which the subject's shadows fall (Track2DConfig.shadow_reach_m); none without
+        the view's floor points."""
+        if self._floor is None:
+            return self._no_near
+        feet = list(_SOCK_BLOBS)
+        pred = self.prev[feet] + self.vel[feet]
+        if prior_uv is not None:
+            pu = self._to_internal(prior_uv[feet])
+            pred = np.where(np.isfinite(pu), pu, pred)
+        out = []
+        for u, v in pred.tolist():
+            if math.isfinite(u) and math.isfinite(v):
+                x, y = int(round(u)), int(round(v))
+                if 0 <= x < self.int_w and 0 <= y < self.int_h and np.all(np.isfinite(self._floor[y, x])):
+                    out.append(self._floor[y, x])
+        return np.array(out, np.float32).reshape(-1, 2)
+
+    def _not_shadow(self, small: np.ndarray, near: np.ndarray, win) -> np.ndarray | None:
+        """The pixels of window ``win`` that the shadow test must keep: of an upper-body
+        colour (_UNSHADED_CLASSES), with no floor point within ``shadow_reach_m`` of the
+        feet's ``near`` (None: no feet, a shadow anywhere). The numba path decides the
+        same in find_body."""
+        if len(near) == 0:
+            return None
+        wx0, wy0, wx1, wy1 = win
+        fl = self._floor[wy0:wy1, wx0:wx1]
+        far = np.ones(fl.shape[:2], bool)
+        for cx, cy in near:
+            dx, dy = fl[..., 0] - cx, fl[..., 1] - cy
+            far &= ~(dx * dx + dy * dy <= self._reach2)  # NaN (no floor point): far
+        cls = self.lut.identify(small)
+        return far & self._unshaded[cls.astype(np.intp) + 1]
+
+    def _find_body(self, image: np.ndarray, near: np.ndarray):
         """§3 step 1: (pixels, (ox, oy), rect) — the pixels of a window at (ox, oy) (or
         the whole frame; see _body_in), and the foreground rectangle in internal px
-        (None: no person)."""
+        (None: no person). near: ``_feet_on_floor``."""
         if self._rect is not None and self._margin is not None:
             x0, y0, x1, y1 = self._rect
             m = self._margin
             win = (max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, self.int_w), min(y1 + m, self.int_h))
             if win != (0, 0, self.int_w, self.int_h):
-                found = self._body_in(image, win)
+                found = self._body_in(image, win, near)
                 if found is not None:
                     self.windowed += 1
                     return found
-        return self._body_in(image, None)
+        return self._body_in(image, None, near)
 
-    def _body_in(self, image: np.ndarray, win):
+    def _body_in(self, image: np.ndarray, win, near: np.ndarray):
         """_find_body in window ``win`` (internal px) or the whole frame (None). With a
         window, None when it cannot stand for the whole frame: no foreground in it, or the
         rectangle within ``self._edge`` of an edge of the window that is not the image's
@@ -553,7 +622,8 @@ class Track2D:
             small = cv2.resize(image, (self.int_w, self.int_h), interpolation=cv2.INTER_AREA)
             if not full:
                 small = small[wy0:wy1, wx0:wx1]
-        fg = foreground_mask(self.bg, small, window=None if full else win)
+        keep = self._not_shadow(small, near, (wx0, wy0, wx1, wy1))
+        fg = foreground_mask(self.bg, small, window=None if full else win, not_shadow=keep)
         rect = bounding_rect(fg, gap_px=self._gap)
         if rect is None:
             return None if not full else ((small, fg), (0, 0), None)
@@ -588,9 +658,10 @@ class Track2D:
             prior_uv = np.ascontiguousarray(prior_uv, dtype=np.float64)
             if prior_uv.shape != (nb, 2):
                 raise ValueError(f"prior_uv: expected ({nb}, 2), got {prior_uv.shape}")
+        near = self._feet_on_floor(prior_uv)
         if self._numba:
-            return self._process_numba(frame, t_us, image, prior_uv)
-        pixels, (ox, oy), rect = self._find_body(image)
+            return self._process_numba(frame, t_us, image, prior_uv, near)
+        pixels, (ox, oy), rect = self._find_body(image, near)
         if rect is None:
             self.reset()
             return self._empty(frame, t_us, ("no_person",))
@@ -659,7 +730,7 @@ class Track2D:
         x0, y0, x1, y1 = rect
         return int(x0 * s), int(y0 * s), math.ceil(x1 * s), math.ceil(y1 * s)
 
-    def _process_numba(self, frame, t_us, image, prior_uv) -> Tracked2D:
+    def _process_numba(self, frame, t_us, image, prior_uv, near) -> Tracked2D:
         """``process`` with stages/_kernels.track_frame: the same decisions as the numpy
         path (_find_body, and the rest of ``process``), in one compiled call."""
         k = self._k
@@ -671,7 +742,8 @@ class Track2D:
         last = self._no_rect if self._rect is None else np.array(self._rect, np.int64)
         found, windowed, rect, out = k.track_frame(
             src.reshape(src.shape[0], -1), self._crop_factor or 1, self.int_w, self.int_h, last, self._margin_k,
-            self._edge, *self._bg_args, self._no_prior if prior_uv is None else prior_uv, self.prev, self.vel,
+            self._edge, *self._bg_args, self._floor_k, near, self._reach2, self._unshaded,
+            self._no_prior if prior_uv is None else prior_uv, self.prev, self.vel,
             self.usual_area, self._params, self._ids, self._span_lo, self._span_hi, self._trunk_lo, self._trunk_hi,
         )
         if not found:
