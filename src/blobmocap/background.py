@@ -275,8 +275,9 @@ def foreground_mask(
         ``shadow_ratio=None`` turns shadow suppression off.
     open_px : side of the opening's square element, px (0 or 1: no opening).
     not_shadow : optional (H, W) bool (the window's shape with ``window``): pixels the
-        shadow test must not drop (Track2D: body colours where no shadow of the subject
-        can fall, see ``stages/track2d.py``).
+        shadow test must not drop (Track2D: the upper body's colours where no shadow of
+        the subject can fall, see ``stages/track2d.py``). Those it would have dropped are
+        opened by themselves (``open_px``) before they join the foreground.
     Returns (H, W) bool (the window's shape with ``window``).
 
     A pixel I with background colour B is *changed* when |I − B|² > (k·sigma)². It is a
@@ -304,6 +305,7 @@ def foreground_mask(
     if not_shadow is not None and np.shape(not_shadow) != (h, w):
         raise ValueError(f"not_shadow: expected {(h, w)} bool, got {np.shape(not_shadow)}")
     mask = np.zeros((h, w), np.uint8)
+    rescued = None
     if model._pre_ok:
         # Candidates: some channel of |I - round(B)| above its bound (BGRA planes: one
         # uint32 per pixel is non-zero when any channel passed).
@@ -331,7 +333,7 @@ def foreground_mask(
         if shadow_ratio is not None:
             shade = _is_shadow(ii, ib, bb, px[:, 7], shadow_ratio, shadow_chroma_tol)
             if not_shadow is not None:
-                shade &= ~np.take(np.asarray(not_shadow, dtype=bool).ravel(), local)
+                rescued = local[keep & shade & np.take(np.asarray(not_shadow, dtype=bool).ravel(), local)]
             keep &= ~shade
         mask.ravel()[local] = keep.view(np.uint8)
     else:
@@ -348,9 +350,18 @@ def foreground_mask(
             noise2 = np.take(model._pixels[:, 7], np.take(model._index[wy0:wy1, wx0:wx1], sel))
             shade = _is_shadow(ii.ravel()[sel], ib.ravel()[sel], bb.ravel()[sel], noise2, shadow_ratio, shadow_chroma_tol)
             if not_shadow is not None:
-                shade &= ~np.take(np.asarray(not_shadow, dtype=bool).ravel(), sel)
+                rescued = sel[shade & np.take(np.asarray(not_shadow, dtype=bool).ravel(), sel)]
             keep = ~shade
         mask.ravel()[sel] = keep.view(np.uint8)
+    if rescued is not None and rescued.size:
+        # the shadow-like pixels ``not_shadow`` keeps, opened by themselves: a body part
+        # before a floor that dims to its colour is a region, a silhouette's mixed rim is
+        # a line a pixel or two wide
+        kept = np.zeros((h, w), np.uint8)
+        kept.ravel()[rescued] = 1
+        if open_px > 1:
+            kept = cv2.morphologyEx(kept, cv2.MORPH_OPEN, _open_kernel(open_px))
+        mask |= kept
     if open_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _open_kernel(open_px))
     return mask.view(bool)

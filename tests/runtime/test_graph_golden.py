@@ -8,11 +8,7 @@ the hand-wired FramePipeline); joints3d.csv re-made when the pose stage began me
 the shanks, where the hand blob sits and the ankle cuffs' offset (the method changed on
 purpose: the walk's MPJPE 5.30 -> 5.11 cm against its truth; the blobs unchanged), and
 again when the offline runner began carrying the hands across the frames no view saw
-them (stages/hand_gaps.py: 5.11 -> 5.03 cm; the blobs unchanged). Both re-made when the
-2-D tracker began keeping the upper body's shadow-like pixels where no shadow of the
-subject can fall (Track2DConfig.shadow_reach_m: shaded skin at the head and hands kept;
-5.03 -> 5.11 cm on this 1.5 s walk, where one two-view ghost of a hand comes with them;
-the randomised and clip benchmarks gain, docs/accuracy-notes.md). On
+them (stages/hand_gaps.py: 5.11 -> 5.03 cm; the blobs unchanged). On
 this machine the graph's files are byte-identical to them; the test allows the CSVs' last digit (1e-5 m) on a few values so that a library's
 rounding on another machine does not fail it, and nothing more: a change of logic moves
 many joints by centimetres.
@@ -32,8 +28,8 @@ from blobmocap.io.csvio import read_csv
 HERE = Path(__file__).resolve().parent
 DEMO = HERE.parents[1] / "src" / "blobmocap" / "data" / "cmu_131_01_walk_30fps.bvh"
 GOLDEN = {
-    "joints3d.csv": ("walk_seed7_joints3d.csv", "272af87e84f28119"),
-    "blobs3d.csv": ("walk_seed7_blobs3d.csv", "2748e58382da1be7"),
+    "joints3d.csv": ("walk_seed7_joints3d.csv", "62726a1f01f67f83"),
+    "blobs3d.csv": ("walk_seed7_blobs3d.csv", "56df419e95059fef"),
 }
 
 

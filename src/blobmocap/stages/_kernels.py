@@ -144,9 +144,10 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
         class → COLOR_CLASSES class (index cls + 1), applied when use_remap.
     floor : (H, W, 2) float32, each pixel's floor point (Track2D's floor map); near :
         (K, 2) float32 the feet's floor points; near_r2 : float32 m²; unshaded : (K + 1,)
-        bool per LUT class (index cls + 1). With K > 0, a shadow-like pixel of an
+        bool per LUT class (index cls + 1). With K > 0, the shadow-like pixels of an
         ``unshaded`` class whose floor point is farther than sqrt(near_r2) from every one
-        of ``near`` (or has none) is kept (Track2D's ``_not_shadow``).
+        of ``near`` (or has none) are kept where they survive the opening by themselves
+        (Track2D's ``_not_shadow``, foreground_mask's ``not_shadow``).
 
     Returns (cls, rect, runs): rect (x0, y0, x1, y1) window px, bounding_rect's (x1 == 0:
     no foreground); cls (y1 - y0, x1 - x0) int8 the class of each foreground pixel of
@@ -177,6 +178,14 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
     re = np.empty(cap, np.int64)
     rp = np.zeros(h + 1, np.int64)
     nr = 0
+    # the shadow-like pixels kept by the floor-point rule, as runs of their own (opened
+    # alone before they join the rest)
+    has_near = near.shape[0] > 0
+    cap2 = cap if has_near else 1
+    ks = np.empty(cap2, np.int64)
+    ke = np.empty(cap2, np.int64)
+    kp = np.zeros(h + 1, np.int64)
+    nk = 0
     for y in range(h):
         my = wy0 + y
         q = px[y]
@@ -236,6 +245,7 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
             n = w
         base = my * model_w + wx0
         last = -2  # end of the row's last run
+        last2 = -2
         for j in range(n):
             x = cand[j]
             i = base + x
@@ -252,7 +262,7 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                 cd2 = ii - ib * alpha
                 t2 = pixels[i, 7] + tol2 * (alpha * alpha) * bb
                 keep = not ((alpha >= lo) & (alpha <= hi) & (cd2 <= t2))
-                if not keep and near.shape[0] > 0:
+                if not keep and has_near:
                     fx = floor[my, wx0 + x, 0]
                     fy = floor[my, wx0 + x, 1]
                     close = False
@@ -261,9 +271,14 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                         dy = fy - near[k, 1]
                         if dx * dx + dy * dy <= near_r2:
                             close = True
-                    if not close:
-                        kc = table[_lut_index(_load_u32(q, 4 * x), bits)]
-                        keep = unshaded[kc + 1]
+                    if not close and unshaded[table[_lut_index(_load_u32(q, 4 * x), bits)] + 1]:
+                        if x == last2:
+                            ke[nk - 1] = x + 1
+                        else:
+                            ks[nk] = x
+                            ke[nk] = x + 1
+                            nk += 1
+                        last2 = x + 1
             if keep:
                 if x == last:
                     re[nr - 1] = x + 1
@@ -273,6 +288,12 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                     nr += 1
                 last = x + 1
         rp[y + 1] = nr
+        kp[y + 1] = nk
+    if nk > 0:
+        if open_px > 1:
+            ks, ke, kp = _open_runs(ks, ke, kp, w, open_px)
+        rs, re, rp = _union_rows(rs, re, rp, ks, ke, kp, w)
+        nr = rp[h]
     empty = np.zeros(0, np.int64)
     none = np.zeros((0, 0), np.int8)
     if nr == 0:
@@ -442,6 +463,31 @@ def _open_runs(rs, re, rp, w, n):
             oe[k] = be_[cur, j]
             k += 1
         op[y + 1] = k
+    return os_, oe, op
+
+
+@_helper
+def _union_rows(rs, re, rp, ks, ke, kp, w):
+    """The union, row by row, of two run masks of the same rows; returns its runs."""
+    h = rp.shape[0] - 1
+    os_ = np.empty(rp[h] + kp[h] + 1, np.int64)
+    oe = np.empty(rp[h] + kp[h] + 1, np.int64)
+    op = np.zeros(h + 1, np.int64)
+    bs_ = np.empty((2, w + 1), np.int64)
+    be_ = np.empty((2, w + 1), np.int64)
+    n = 0
+    for y in range(h):
+        na = np.int64(0)
+        for j in range(rp[y], rp[y + 1]):
+            bs_[0, na] = rs[j]
+            be_[0, na] = re[j]
+            na += 1
+        nt = _union(bs_, be_, np.int64(0), na, ks, ke, kp[y], kp[y + 1])
+        for j in range(nt):
+            os_[n] = bs_[1, j]
+            oe[n] = be_[1, j]
+            n += 1
+        op[y + 1] = n
     return os_, oe, op
 
 
