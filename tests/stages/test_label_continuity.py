@@ -185,3 +185,34 @@ def test_a_point_fused_alone_under_the_other_label_is_found():
     fl2, fr2 = np.ones(60, bool), np.ones(60, bool)
     fl2[20:35] = False
     assert lone_point_runs(a2, b2, fl2, fr2) == []
+
+
+def test_max_run_counts_the_fused_frames_span_not_the_held_frames_after_it():
+    # frames 20-23 swapped and fused, then one point held for 24 frames: the run the
+    # exchange makes (20-47, the held frames follow the last fused one) is short where it
+    # is known, and is exchanged; fused all through, 28 frames are too long
+    left, right = paths()
+    a, b = exchanged(left, right, slice(20, 24))
+    fused = np.ones(60, bool)
+    fused[24:48] = False
+    a[24:48] = a[23]
+    swap = continuous_labels(a, b, fused, max_run=15)
+    assert np.flatnonzero(swap).tolist() == list(range(20, 48))
+    a2, b2 = exchanged(left, right, slice(20, 48))
+    assert not continuous_labels(a2, b2, np.ones(60, bool), max_run=15).any()
+
+
+def test_a_lone_point_that_changes_label_is_judged_in_parts():
+    from blobmocap.stages.label_continuity import lone_point_runs
+
+    left, right = paths()
+    a, b = left.copy(), right.copy()
+    fl, fr = np.ones(60, bool), np.ones(60, bool)
+    # frames 20-24: the left one lost (held where it was), the right one seen; frames
+    # 25-39: the right one seen but labelled left, the right label held where it was
+    a[20:25] = left[19]
+    fl[20:25] = False
+    a[25:40] = right[25:40]
+    b[25:40] = right[24]
+    fr[25:40] = False
+    assert lone_point_runs(a, b, fl, fr) == [(25, 40)]

@@ -89,10 +89,11 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         which side of a jump is right (randomised seed-1 draw 19: a run of 6 frames swapped
         by a ghost, continued for 22 more frames after the association had it right again);
         the sides can.
-    max_run : frames or None: exchanged runs longer than this are left as they were (a
-        ghost's swap is short: where the two points move alike, continuity alone once
-        carried a 6-frame swap on for 28 frames), unless ``wrong`` says so of at least
-        ``SIDE_MIN_FRAMES`` of its frames and ``SIDE_SHARE`` of those it says anything of.
+    max_run : frames or None: exchanged runs whose fused frames span more than this are
+        left as they were (a ghost's swap is short: where the two points move alike,
+        continuity alone once carried a 6-frame swap on for 28 frames), unless ``wrong``
+        says so of at least ``SIDE_MIN_FRAMES`` of its frames and ``SIDE_SHARE`` of those
+        it says anything of.
     Frames that are not ``fused`` follow the last fused frame before them (False before
     the first).
     """
@@ -133,7 +134,11 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         votes = np.zeros(n) if wrong is None else np.where(ok, np.asarray(wrong, dtype=np.float64), 0.0)
         for a, b in true_runs(out):
             w, r = int(np.sum(votes[a:b] > 0)), int(np.sum(votes[a:b] < 0))
-            if b - a > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
+            # the run's length is its fused frames' span: the frames after its last fused
+            # one only follow it (randomised seed-1 draw 19: a 4-frame swap, then one hand
+            # unfused for 24 frames, made a 28-frame run that was left swapped)
+            seen = np.flatnonzero(ok[a:b])
+            if seen[-1] - seen[0] + 1 > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
                 out[a:b] = False
     return out
 
@@ -204,17 +209,20 @@ def lone_point_runs(left: np.ndarray, right: np.ndarray, fused_left: np.ndarray,
     seed-1 draw 15: frames 45-59, the seen hand 1 cm from where the other label's path
     resumes). The run's point should start near where its label was fused last and end
     near where that label is fused next: the run is exchanged when the other label fits
-    both ends better by more than ``margin_m`` in all.
+    both ends better by more than ``margin_m`` in all. Where the lone point changes label
+    within a run (one hand seen alone, then only the other), each part is a run of its own.
     """
     left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
     fl, fr = np.asarray(fused_left, dtype=bool), np.asarray(fused_right, dtype=bool)
     n = len(left)
     alone = fl ^ fr
     out = []
-    for a, b in true_runs(alone):
+    # a run whose lone point changes label (one hand seen, then only the other) is judged
+    # label by label
+    runs = [(a + c, a + d) for a, b in true_runs(alone)
+            for part in (fl[a:b], ~fl[a:b]) for c, d in true_runs(part)]
+    for a, b in sorted(runs):
         own_left = fl[a:b]
-        if not (own_left.all() or not own_left.any()):
-            continue  # the lone point changes label inside the run: leave it
         pts = left[a:b] if own_left[0] else right[a:b]
         mine, other = (fl, fr) if own_left[0] else (fr, fl)
         mine_xyz, other_xyz = (left, right) if own_left[0] else (right, left)
