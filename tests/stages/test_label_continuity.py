@@ -187,19 +187,17 @@ def test_a_point_fused_alone_under_the_other_label_is_found():
     assert lone_point_runs(a2, b2, fl2, fr2) == []
 
 
-def test_max_run_counts_the_fused_frames_span_not_the_held_frames_after_it():
-    # frames 20-23 swapped and fused, then one point held for 24 frames: the run the
-    # exchange makes (20-47, the held frames follow the last fused one) is short where it
-    # is known, and is exchanged; fused all through, 28 frames are too long
+def test_held_frames_between_an_exchanged_and_a_kept_run_keep_their_labels():
+    # frames 20-23 swapped and fused, then one point held for 24 frames and the labels
+    # right after: only the fused run is exchanged, short enough for max_run; the held
+    # frames are left for lone_point_runs (had they followed it, 28 frames: too long)
     left, right = paths()
     a, b = exchanged(left, right, slice(20, 24))
     fused = np.ones(60, bool)
     fused[24:48] = False
     a[24:48] = a[23]
     swap = continuous_labels(a, b, fused, max_run=15)
-    assert np.flatnonzero(swap).tolist() == list(range(20, 48))
-    a2, b2 = exchanged(left, right, slice(20, 48))
-    assert not continuous_labels(a2, b2, np.ones(60, bool), max_run=15).any()
+    assert np.flatnonzero(swap).tolist() == list(range(20, 24))
 
 
 def test_a_lone_point_that_changes_label_is_judged_in_parts():

@@ -89,13 +89,16 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         which side of a jump is right (randomised seed-1 draw 19: a run of 6 frames swapped
         by a ghost, continued for 22 more frames after the association had it right again);
         the sides can.
-    max_run : frames or None: exchanged runs whose fused frames span more than this are
-        left as they were (a ghost's swap is short: where the two points move alike,
-        continuity alone once carried a 6-frame swap on for 28 frames), unless ``wrong``
-        says so of at least ``SIDE_MIN_FRAMES`` of its frames and ``SIDE_SHARE`` of those
-        it says anything of.
-    Frames that are not ``fused`` follow the last fused frame before them (False before
-    the first).
+    max_run : frames or None: exchanged runs longer than this are left as they were (a
+        ghost's swap is short: where the two points move alike, continuity alone once
+        carried a 6-frame swap on for 28 frames), unless ``wrong`` says so of at least
+        ``SIDE_MIN_FRAMES`` of its frames and ``SIDE_SHARE`` of those it says anything of.
+    Frames that are not ``fused`` follow the fused frames on either side where those agree
+    (the last one after the session's last fused frame; False before the first). Between
+    an exchanged and a kept fused frame they keep the association's labels, for
+    :func:`lone_point_runs` to judge: where did the labels change back among frames that
+    do not say? (Randomised seed-1 draw 19: a 4-frame swap, then one hand unfused for 24
+    frames; had they followed the swap, the run would have been too long to exchange.)
     """
     left = np.asarray(left, dtype=np.float64)
     right = np.asarray(right, dtype=np.float64)
@@ -127,18 +130,18 @@ def continuous_labels(left: np.ndarray, right: np.ndarray, fused: np.ndarray,
         state = int(back[k, state])
         states[k] = bool(state)
     out[idx] = states
-    # frames between fused ones follow the fused frame before them
-    last = np.maximum.accumulate(np.where(ok, np.arange(n), -1))
-    out = np.where(last >= 0, out[np.maximum(last, 0)], False)
+    # frames between fused ones follow the fused frames on either side where they agree
+    frames = np.arange(n)
+    last = np.maximum.accumulate(np.where(ok, frames, -1))
+    nxt = np.minimum.accumulate(np.where(ok, frames, n)[::-1])[::-1]
+    before = np.where(last >= 0, out[np.maximum(last, 0)], False)
+    after = np.where(nxt < n, out[np.minimum(nxt, n - 1)], before)
+    out = before & after
     if max_run is not None:
         votes = np.zeros(n) if wrong is None else np.where(ok, np.asarray(wrong, dtype=np.float64), 0.0)
         for a, b in true_runs(out):
             w, r = int(np.sum(votes[a:b] > 0)), int(np.sum(votes[a:b] < 0))
-            # the run's length is its fused frames' span: the frames after its last fused
-            # one only follow it (randomised seed-1 draw 19: a 4-frame swap, then one hand
-            # unfused for 24 frames, made a 28-frame run that was left swapped)
-            seen = np.flatnonzero(ok[a:b])
-            if seen[-1] - seen[0] + 1 > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
+            if b - a > max_run and not (w >= SIDE_MIN_FRAMES and w >= SIDE_SHARE * (w + r)):
                 out[a:b] = False
     return out
 
