@@ -190,6 +190,26 @@ def test_world_point_lies_on_ray_through_its_projection(cam: Camera, seed: int) 
     assert np.max(distance, initial=0.0) < 1e-6
 
 
+def test_floor_points_project_back_to_their_pixels() -> None:
+    """Camera.floor_points: each pixel's floor point (z = 0) projects back onto it; rays
+    level with or above the horizon have none."""
+    from blobmocap.geometry.camera import look_at
+
+    R, t = look_at(np.array([2.5, -3.0, 1.6]), np.array([0.0, 0.0, 1.0]))
+    K = np.array([[300.0, 0, 159.5], [0, 300.0, 119.5], [0, 0, 1]])
+    cam = Camera("c", ImageSize(240, 320), K, np.array([-0.05, 0.01, 0, 0, 0]), R, t)
+    fl = cam.floor_points()
+    assert fl.shape == (240, 320, 2) and fl.dtype == np.float32
+    seen = np.all(np.isfinite(fl), axis=2)
+    assert seen[-1].all() and not seen[0].any()  # the bottom row sees the floor, the top row the wall
+    vv, uu = np.nonzero(seen)
+    pick = np.random.default_rng(0).choice(len(vv), 200, replace=False)
+    xyz = np.column_stack([fl[vv[pick], uu[pick]].astype(np.float64), np.zeros(200)])
+    uv = cam.project(xyz)
+    near = np.hypot(xyz[:, 0] - 2.5, xyz[:, 1] + 3.0) < 30  # float32 rounding grows with range
+    np.testing.assert_allclose(uv[near], np.column_stack([uu[pick], vv[pick]])[near], atol=0.05)
+
+
 # --------------------------------------------------------------------------- NaN and behind
 
 
