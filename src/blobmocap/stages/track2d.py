@@ -555,18 +555,22 @@ class Track2D:
         the view's floor points."""
         if self._floor is None:
             return self._no_near
-        feet = list(_SOCK_BLOBS)
-        pred = self.prev[feet] + self.vel[feet]
-        if prior_uv is not None:
-            pu = self._to_internal(prior_uv[feet])
-            pred = np.where(np.isfinite(pu), pu, pred)
         out = []
-        for u, v in pred.tolist():
+        s = self.scale
+        for b in _SOCK_BLOBS:  # (Python floats: this runs on every frame of every view)
+            (pu, pv), (vu, vv) = self.prev[b].tolist(), self.vel[b].tolist()
+            u, v = pu + vu, pv + vv
+            if prior_uv is not None:  # _to_internal, coordinate by coordinate where finite
+                qu, qv = prior_uv[b].tolist()
+                u = (qu + 0.5) * s - 0.5 if math.isfinite(qu) else u
+                v = (qv + 0.5) * s - 0.5 if math.isfinite(qv) else v
             if math.isfinite(u) and math.isfinite(v):
                 x, y = int(round(u)), int(round(v))
-                if 0 <= x < self.int_w and 0 <= y < self.int_h and np.all(np.isfinite(self._floor[y, x])):
-                    out.append(self._floor[y, x])
-        return np.array(out, np.float32).reshape(-1, 2)
+                if 0 <= x < self.int_w and 0 <= y < self.int_h:
+                    fx, fy = self._floor[y, x].tolist()
+                    if math.isfinite(fx) and math.isfinite(fy):
+                        out.append((fx, fy))
+        return np.array(out, np.float32).reshape(-1, 2) if out else self._no_near
 
     def _not_shadow(self, small: np.ndarray, near: np.ndarray, win) -> np.ndarray | None:
         """The pixels of window ``win`` that the shadow test must keep: of an upper-body
