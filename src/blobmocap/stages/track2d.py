@@ -134,12 +134,12 @@ class Track2DConfig:
     #: bench/accuracy.py, pooled MPJPE: off 5.58 cm, 5 px 5.24, 7 px 5.23.
     trunk_open_px: int = 7
     #: m: the subject's own shadows fall within this of the feet (contact shadows, and
-    #: shadows under a room's overhead lights). Farther out, a pixel of a body colour that
-    #: the background test takes for a shadow (a dimmed copy of the background) is the
-    #: body: a hand before a floor whose tiles dim to skin [our choice]. (Skin and shirt
-    #: only: the feet and the shins are always within reach of their own shadows.) Needs the view's
-    #: floor points (``Track2D.open``'s ``floor_xy``) and a predicted foot in the view;
-    #: None: a shadow anywhere.
+    #: shadows under a room's overhead lights). Farther out, a pixel of the upper body's
+    #: colours (skin, shirt: the feet and the shins are always within reach of their own
+    #: shadows) that the background test takes for a shadow, a dimmed copy of the
+    #: background, is the body: a hand before a floor whose tiles dim to skin [our
+    #: choice]. Needs the view's floor points (``Track2D.open``'s ``floor_xy``) and a
+    #: predicted foot in the view; None: a shadow anywhere.
     shadow_reach_m: float | None = 1.0
     #: "numba": the per-pixel work in compiled kernels (stages/_kernels.py); "numpy": the
     #: same decisions with numpy and OpenCV calls (the reference; the outputs are equal).
