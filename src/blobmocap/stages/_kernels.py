@@ -244,8 +244,6 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                 cand[x] = x
             n = w
         base = my * model_w + wx0
-        last = -2  # end of the row's last run
-        last2 = -2
         for j in range(n):
             x = cand[j]
             i = base + x
@@ -271,22 +269,11 @@ def find_body(image, factor, wx0, wy0, wx1, wy1, model, pixels, model_w, use_pre
                         dy = fy - near[k, 1]
                         if dx * dx + dy * dy <= near_r2:
                             close = True
+                            break
                     if not close and unshaded[table[_lut_index(_load_u32(q, 4 * x), bits)] + 1]:
-                        if x == last2:
-                            ke[nk - 1] = x + 1
-                        else:
-                            ks[nk] = x
-                            ke[nk] = x + 1
-                            nk += 1
-                        last2 = x + 1
+                        nk = _add_to_runs(ks, ke, nk, kp[y], x)
             if keep:
-                if x == last:
-                    re[nr - 1] = x + 1
-                else:
-                    rs[nr] = x
-                    re[nr] = x + 1
-                    nr += 1
-                last = x + 1
+                nr = _add_to_runs(rs, re, nr, rp[y], x)
         rp[y + 1] = nr
         kp[y + 1] = nk
     if nk > 0:
@@ -464,6 +451,18 @@ def _open_runs(rs, re, rp, w, n):
             k += 1
         op[y + 1] = k
     return os_, oe, op
+
+
+@_helper
+def _add_to_runs(starts, ends, n, row_first, x):
+    """Pixel x of the row whose runs begin at index ``row_first`` (pixels in increasing x):
+    extends the row's last run or starts one; returns the runs' new count."""
+    if n > row_first and ends[n - 1] == x:
+        ends[n - 1] = x + 1
+        return n
+    starts[n] = x
+    ends[n] = x + 1
+    return n + 1
 
 
 @_helper
