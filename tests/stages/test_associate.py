@@ -11,6 +11,8 @@ error is floating point).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -863,6 +865,32 @@ def test_crossed_hands_with_one_lost_are_labelled_by_the_tracked_one(rig4, track
     assert "init:hands" in a.flags
     np.testing.assert_allclose(a.points[0], rh, atol=1e-3)
     np.testing.assert_allclose(a.points[1], lh, atol=1e-3)
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_the_facing_is_steady_over_a_frame_or_two_that_measure_it_wrong(rig4, kernel):
+    """Associate._steady_facing. The feet's hems behind them say the subject faces +x;
+    on two frames a merged region puts one hem beside its foot, and those frames alone
+    measure a facing 90 degrees off (+y). The facing given is the mean over
+    ``facing_span_s`` (0.2 s: 6 frames at 30 fps): it stays within 30 degrees of +x, and
+    once the span holds only the bad frames it follows them (a real turn)."""
+    feet = [POINTS[LF], POINTS[RF]]
+    hands_by = {v: [POINTS[LH], POINTS[RH]] for v in range(4)}
+    ahead = _hands_and_feet_views(rig4, hands_by, {v: feet for v in range(4)})
+    hands = seen_views(rig4, hands_by, [-0.03, 0.0, -0.06], "hands")
+    beside = seen_views(rig4, {v: feet for v in range(4)}, [0.0, -0.09, 0.08], "feet")  # faces +y
+    turned = [Tracked2D(h.blobs, h.cuffs_uv, h.cuffs_count, None, h.hands, f.feet) for h, f in zip(hands, beside)]
+    a = Associate().open(list(rig4), config=AssociateConfig(kernel=kernel), fps=30.0)
+    assert a.facing_frames == 6
+    for _ in range(6):
+        out = a.process(ahead, TORSO, None)
+    np.testing.assert_allclose(out.facing, [1.0, 0.0, 0.0], atol=1e-6)
+    for _ in range(2):
+        out = a.process(turned, TORSO, None)
+        assert out.facing[0] > math.cos(math.radians(30))
+    for _ in range(4):
+        out = a.process(turned, TORSO, None)
+    np.testing.assert_allclose(out.facing, [0.0, 1.0, 0.0], atol=1e-6)
 
 
 def test_a_track_that_puts_a_hand_beside_the_trunk_on_the_other_side_yields_to_the_facing(rig4):

@@ -24,7 +24,8 @@ candidates: sock regions); the labels are decided once, in 3-D:
    positions (hands with one tracked and the other lost: by the tracked one, where that
    puts neither hand beside the trunk on the other side, ``_one_tracked``); at
    initialisation, from the facing: the subject faces where the feet point (foot
-   centre minus its cuff, the trouser hem, in 3-D), and the subject's left is
+   centre minus its cuff, the trouser hem, in 3-D; the mean over the last
+   ``facing_span_s``, ``_steady_facing``), and the subject's left is
    ``up x forward`` of that (hands take the same facing; the seed assumes an
    uncrossed pose at initialisation; a pair labelled before there is a facing, e.g. on
    the first frame, is labelled again from the first facing, and where that disagrees
@@ -142,6 +143,9 @@ class AssociateConfig:
     ambiguous_m: float = 0.06  # predictions this close in cost do not decide left/right
     side_margin_m: float = 0.06  # feet this far apart sideways are told apart by side
     grounded_m: float = 0.15  # a foot blob lower than this (m, 1.70 m subject) is on the floor
+    #: s: the facing is the mean of the feet's facings measured over the frames of this
+    #: span (``Associate._steady_facing``), not one frame's
+    facing_span_s: float = 0.2
     #: "numba": the frame in compiled kernels (stages/_associate_kernels.py);
     #: "numpy": the same decisions with numpy and OpenCV (the reference).
     kernel: str = "numba"
@@ -221,7 +225,7 @@ class Associate:
         if config.kernel not in ("numba", "numpy"):
             raise ValueError(f"config.kernel: expected 'numba' or 'numpy', got {config.kernel!r}")
         fps = session_fps(fps, "Associate.open")
-        for name in ("flip_s", "drift_s", "hand_flip_s"):
+        for name in ("flip_s", "drift_s", "hand_flip_s", "facing_span_s"):
             value = getattr(config, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"config.{name}: expected a duration > 0 s, got {value!r}")
@@ -229,8 +233,8 @@ class Associate:
         self.cams = list(self.rig.cameras)
         self.cfg = config
         self.fps = fps
-        self.flip_frames, self.drift_frames, self.hand_flip_frames = (
-            frames_of(s, fps) for s in (config.flip_s, config.drift_s, config.hand_flip_s)
+        self.flip_frames, self.drift_frames, self.hand_flip_frames, self.facing_frames = (
+            frames_of(s, fps) for s in (config.flip_s, config.drift_s, config.hand_flip_s, config.facing_span_s)
         )
         self._ak = None
         if config.kernel == "numba":
@@ -256,6 +260,7 @@ class Associate:
         self._last_init = {name: -(10**9) for name in _PAIRS}  # the frame a pair was last labelled from the facing
         self._relabel: list[tuple[str, int]] = []
         self._facing = np.full(3, np.nan)
+        self._facings: list[tuple[int, np.ndarray]] = []  # (frame, facing) measured in the span
         # pairs whose left/right was guessed without a facing (the first frames): decided
         # again from the facing as soon as there is one
         self._unsure = {name: False for name in _PAIRS}
@@ -359,10 +364,7 @@ class Associate:
                     cuv[v, cuff] = c.cuff_uv[k]
                     ccnt[v, cuff] = c.cuff_count[k]
         # facing from the feet: foot points minus their cuffs, in 3-D
-        facing = self._facing_from(points["feet"], rays["feet"])
-        if np.all(np.isfinite(facing)):
-            self._facing = facing
-        facing_now = self._facing
+        facing_now = self._steady_facing(self._facing_from(points["feet"], rays["feet"]))
         # left / right
         for name, (a, b, _, (ca, cb)) in _PAIRS.items():
             found = points[name]
@@ -434,11 +436,10 @@ class Associate:
             found[name] = (cands, o, cuff_d, pts, sup, nf)
         # facing from the feet: foot points minus their cuffs, in 3-D
         (_, _, _, _, n), o, cuff_d, pts, sup, nf = found["feet"]
+        facing = _NAN3
         if nf:
             facing = ak.facing_from(pts, sup, nf, n, o, cuff_d, float(cfg.grounded_m * self.scale))
-            if np.all(np.isfinite(facing)):
-                self._facing = facing
-        facing_now = self._facing
+        facing_now = self._steady_facing(facing)
         # left / right, and the supporting candidates into the outputs
         for name, (a, b, _, (ca, cb)) in _PAIRS.items():
             (uv, cuff_uv, count, cuff_count, _), _, _, pts, sup, nf = found[name]
@@ -721,6 +722,26 @@ class Associate:
         if n < 0.5 * len(dirs):
             return np.full(3, np.nan)
         return np.array([f[0] / n, f[1] / n, 0.0])
+
+    def _steady_facing(self, measured: np.ndarray) -> np.ndarray:
+        """Both paths: the facing for this frame, given this frame's ``measured`` one (3,)
+        (NaN: none): the mean direction of those measured over the last
+        ``facing_span_s``' frames; the last such facing where none was.
+
+        One frame's facing comes from the feet on the floor, foot centre minus its cuff:
+        where a foot's region merges with the other's or a hem is mislabelled, it can be
+        90 degrees off for a frame or two (randomised seed-1 draw 22, walk-turn: the feet
+        labelled from such a facing stayed swapped to the session's end). A body turns
+        far less in the span."""
+        if np.all(np.isfinite(measured)):
+            self._facings.append((self._frame, np.asarray(measured, dtype=np.float64)))
+        self._facings = [(f, v) for f, v in self._facings if self._frame - f < self.facing_frames]
+        if self._facings:
+            mean = np.sum([v for _, v in self._facings], axis=0)
+            norm = math.hypot(mean[0], mean[1])
+            if norm > 1e-9:
+                self._facing = np.array([mean[0] / norm, mean[1] / norm, 0.0])
+        return self._facing
 
     def _decide(self, found, pred, facing, name, flags) -> bool:
         """True when found[0] must be the *right* one (swap the slots); found: the one or
