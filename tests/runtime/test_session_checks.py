@@ -184,12 +184,12 @@ def test_hands_unseen_before_such_a_background_are_a_warning() -> None:
     floor = SimpleNamespace(mean=np.full((40, 40, 3), (150, 187, 250), np.float32))
     grey = SimpleNamespace(mean=np.full((40, 40, 3), (128, 128, 128), np.float32))
     z = _head_z(1.70)
-    seen, unseen = [2] * B, [2] * B
+    seen, unseen = [3] * B, [3] * B
     unseen[BLOB_INDEX["left_hand"]] = 0
     n_unseen = int(20 * UNSEEN_SHARE) + 2  # more than the share
     frames = [_frame([50] * B, unseen if f < n_unseen else seen, z) for f in range(20)]
 
-    def warned(backgrounds):
+    def warned(backgrounds, frames=frames):
         checks = SessionChecks()
         for per in frames:
             checks.add(per, np.array([1.0, 0.0, 0.0]))
@@ -204,3 +204,16 @@ def test_hands_unseen_before_such_a_background_are_a_warning() -> None:
     assert s.counts == {"shadow_lookalike:left_hand": 1}
     # the same frames before a grey room: a hand hidden as often for another reason, no warning
     assert warned({"cam0": grey}).warnings == []
+    # the right hand located on every frame, but from two views only on more than
+    # TWO_VIEW_SHARE of them (the others lose it there: two views' rays can meet at a
+    # ghost): warned of too; on fewer, not
+    for n_two, expect in ((13, True), (9, False)):
+        two = list(seen)
+        two[BLOB_INDEX["right_hand"]] = 2
+        frames2 = [_frame([50] * B, two if f < n_two else seen, z) for f in range(20)]
+        s = warned({"cam0": grey, "cam1": floor}, frames2)
+        assert bool(s.warnings) == expect, s.warnings
+        if expect:
+            assert s.warnings[0].startswith(f"right_hand not located in 3-D on 0 % of the 20 frames and from two views "
+                                            f"only on {100 * n_two // 20} %")
+            assert s.counts == {"shadow_lookalike:right_hand": 1}

@@ -8,8 +8,10 @@ no single frame shows:
   their cuffs): left and right were guessed and never checked;
 * a stature given in session.toml that the head blob contradicts by more than
   ``STATURE_TOL_M``: every length of the body model is scaled from it;
-* a hand or foot not located in 3-D on more than ``UNSEEN_SHARE`` of the frames where some
-  camera's background, dimmed as a shadow dims it, has that blob's colour over at least
+* a hand or foot not located in 3-D on more than ``UNSEEN_SHARE`` of the frames, or
+  located from two views only on more than ``TWO_VIEW_SHARE`` (nothing checks a two-view
+  point: where the other views lose the hand, two views' rays can meet at a ghost), where
+  some camera's background, dimmed as a shadow dims it, has that blob's colour over at least
   ``LOOKALIKE_SHARE`` of its pixels (:func:`shadow_lookalikes`): the foreground test takes
   such a hand before such a floor for the subject's shadow (background.foreground_mask;
   the 2-D tracker keeps a hand there only where no shadow of the subject can fall,
@@ -35,6 +37,8 @@ from blobmocap.conventions import BLOB_CLASS, BLOB_INDEX, BLOBS
 STATURE_TOL_M = 0.05
 #: A hand or foot unlocated in 3-D on more than this share of the frames ...
 UNSEEN_SHARE = 0.25
+#: ... or located from two views only (or not at all) on more than this share ...
+TWO_VIEW_SHARE = 0.5
 #: ... with a camera whose background dims to its colour over this share of the pixels
 LOOKALIKE_SHARE = 0.25
 #: :func:`shadow_lookalikes`: the dimming factors tried across background.SHADOW_RATIO
@@ -54,6 +58,7 @@ class SessionChecks:
         self.facing_measured = False
         self._head_z: list[float] = []
         self.unlocated = np.zeros(len(BLOBS), np.int64)  # frames each blob was not fused in 3-D
+        self.two_views = np.zeros(len(BLOBS), np.int64)  # frames each blob was fused from two views
 
     def add(self, per, facing) -> None:
         """One frame: per a types.Perceived, facing the association's (3,) (NaN = none yet)."""
@@ -64,6 +69,7 @@ class SessionChecks:
         b3 = per.blobs3d
         self.seen_3d |= np.asarray(b3.views) > 0
         self.unlocated += np.asarray(b3.views) == 0
+        self.two_views += np.asarray(b3.views) == 2
         if not self.facing_measured and facing is not None and bool(np.all(np.isfinite(facing))):
             self.facing_measured = True
         h = BLOB_INDEX["head"]
@@ -93,12 +99,13 @@ def shadow_lookalikes(background, lut, step: int = 4) -> dict[str, float]:
 
 
 def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, lut) -> None:
-    """The hands and feet unlocated on many frames before backgrounds that dim to their
-    colour (the module's docstring)."""
+    """The hands and feet unlocated, or located from two views only, on many frames before
+    backgrounds that dim to their colour (the module's docstring)."""
     n = checks.frames
     share = checks.unlocated / n
+    weak = share + checks.two_views / n
     limbs = [BLOB_INDEX[name] for name in ("left_hand", "right_hand", "left_foot", "right_foot")]
-    often = [b for b in limbs if checks.seen_2d[b] and share[b] > UNSEEN_SHARE]
+    often = [b for b in limbs if checks.seen_2d[b] and (share[b] > UNSEEN_SHARE or weak[b] > TWO_VIEW_SHARE)]
     if not often or not backgrounds or lut is None:
         return
     looks = {cam: shadow_lookalikes(bg, lut) for cam, bg in backgrounds.items()}
@@ -109,7 +116,8 @@ def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, l
             continue
         where = ", ".join(f"{cam} {100 * v:.0f} %" for cam, v in cams.items())
         summary.count(f"shadow_lookalike:{name}")
-        summary.warn(f"{name} not located in 3-D on {100 * share[b]:.0f} % of the {n} frames: the background, "
+        summary.warn(f"{name} not located in 3-D on {100 * share[b]:.0f} % of the {n} frames and from two views "
+                     f"only on {100 * (weak[b] - share[b]):.0f} %: the background, "
                      f"dimmed, has the {cls!r} colour ({where} of its pixels), and {cls} before it passes for the "
                      "subject's shadow there; a floor or wall of another colour avoids it")
 
