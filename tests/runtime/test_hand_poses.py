@@ -122,9 +122,6 @@ def test_a_hand_lost_at_the_face_is_flagged_and_put_against_it(sessions):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="3 of 45 frames (13-14, 35): where the hands pass the hand behind is lost and "
-                   "reported at the seen one (merged3d, 12-16 cm off its truth), and its wrist lands nearer the other's "
-                   "truth than its own by more than the swap margin; the labels themselves are right")
 def test_crossing_hands_keep_their_identity(sessions):
     s = sessions("crossing")
     assert s["cls"]["occluded"].any() or s["cls"]["together"].any()

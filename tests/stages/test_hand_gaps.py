@@ -116,3 +116,24 @@ def test_no_gap_is_carried_towards_a_two_view_point_that_cannot_be_judged():
     out, counts = fill_hands(all6, v6, fps=30.0)
     assert counts == {}  # nothing carried towards it (nor from it: nothing is fused after)
     np.testing.assert_array_equal(out[:, LH], xyz)
+
+
+def test_a_hand_a_blob_rule_placed_is_carried_too():
+    """Crossing hands: the one behind is lost for four frames, and the blob rules report it
+    at the seen one (merged3d: moved without views, not held in place). Between two fused
+    frames the straight line is nearer than that place; the input is not changed."""
+    truth = _swing(20)
+    other = truth + (0.0, 0.13, 0.0)  # the seen hand, 13 cm beside it
+    views = np.full(20, 3)
+    views[8:12] = 0
+    xyz = truth.copy()
+    xyz[8:12] = other[8:12]  # placed at the other hand
+    assert not held_in_place(xyz, views)[8:12].any()
+    all6 = np.zeros((20, 6, 3))
+    all6[:, LH], all6[:, RH] = xyz, other
+    v6 = np.full((20, 6), 3)
+    v6[:, LH] = views
+    out, counts = fill_hands(all6, v6, fps=30.0)
+    assert counts == {"gap_filled:left_hand": 4}
+    np.testing.assert_allclose(out[:, LH], truth, atol=1e-12)
+    np.testing.assert_array_equal(all6[:, LH], xyz)

@@ -20,8 +20,12 @@ it. Longer gaps, and gaps at the session's ends, keep the hold; so do gaps whose
 (or near end) is such a short two-view run that cannot be judged, having no fused frame on
 its other side (a ghost held to the session's end would draw the gap towards itself).
 
-Only gaps where the fusion *held* the hand count: a hand the blob rules placed (at the
-face, at the other hand: ``stages/blob_rules.py``) moved without rays and is kept.
+Every frame the fusion had no rays for counts, whether it held the hand or a blob rule
+placed it (at the face, at the other hand: ``stages/blob_rules.py``): between two fused
+frames the straight line is nearer than either. (Crossing hands, ``studio/hand_poses.py``:
+the hand behind is lost for four frames where they pass and reported at the seen one, 10-
+15 cm off its truth; on the line it is 2 cm off.) Live, with no frame after the gap, the
+blob rules' places stand.
 
 Pure: arrays in, arrays out; ``runtime/offline.py`` applies :func:`fill_hands` to what the
 pose stage is given, and ``bench/ik_replay.py`` does the same, so the outputs' blobs3d.csv
@@ -137,7 +141,7 @@ def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float 
         name = BLOBS[k]
         held = held_in_place(xyz[:, k], views[:, k])
         fused = views[:, k] > 0
-        missing = held.copy()
+        missing = ~fused
         ghosts, unjudged = ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off)
         for a, b in ghosts:
             missing[a:b] = True
