@@ -8,7 +8,7 @@ the hand-wired FramePipeline); joints3d.csv re-made when the pose stage began me
 the shanks, where the hand blob sits and the ankle cuffs' offset (the method changed on
 purpose: the walk's MPJPE 5.30 -> 5.11 cm against its truth; the blobs unchanged), and
 again when the offline runner began carrying the hands across the frames no view saw
-them (stages/hand_gaps.py: 5.11 -> 5.03 cm; the blobs unchanged). On
+them (stages/limb_gaps.py: 5.11 -> 5.03 cm; the blobs unchanged). On
 this machine the graph's files are byte-identical to them; the test allows the CSVs' last digit (1e-5 m) on a few values so that a library's
 rounding on another machine does not fail it, and nothing more: a change of logic moves
 many joints by centimetres.

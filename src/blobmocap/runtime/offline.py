@@ -246,7 +246,7 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
     from blobmocap.io.subject_file import read_subject  # noqa: PLC0415
     from blobmocap.io.outputs import PerceptionWriter, PoseWriter  # noqa: PLC0415
     from blobmocap.io.video import VideoWriter, iter_frames  # noqa: PLC0415
-    from blobmocap.stages.hand_gaps import fill_hands  # noqa: PLC0415
+    from blobmocap.stages.limb_gaps import fill_limbs  # noqa: PLC0415
     from blobmocap.stages.hand_reach import hand_reach  # noqa: PLC0415
     from blobmocap.stages.shank_axis import SHANK_COLUMNS, shank_axis  # noqa: PLC0415
     from blobmocap.stages.shoulder_slice import shoulder_slice  # noqa: PLC0415
@@ -395,8 +395,8 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         kept_blobs2d = perception.blobs2d
         if kept_b3:
             # the hands across the frames no view saw them: ghosts dropped, gaps carried
-            # in a straight line (stages/hand_gaps.py), for the pose stage only
-            filled, gap_counts = fill_hands(np.stack([b.xyz for b in kept_b3]), np.stack([b.views for b in kept_b3]),
+            # in a straight line (stages/limb_gaps.py), for the pose stage only
+            filled, gap_counts = fill_limbs(np.stack([b.xyz for b in kept_b3]), np.stack([b.views for b in kept_b3]),
                                             fps, height)
             if gap_counts:
                 kept_b3 = [Blobs3D(b.frame, b.t_us, x, b.views, b.held) for b, x in zip(kept_b3, filled, strict=True)]

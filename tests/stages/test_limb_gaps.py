@@ -1,13 +1,14 @@
-"""The hands across the frames no view saw them (stages/hand_gaps.py)."""
+"""The hands and feet across the frames no view saw them (stages/limb_gaps.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from blobmocap.conventions import BLOB_INDEX
-from blobmocap.stages.hand_gaps import fill_gaps, fill_hands, ghost_runs, held_in_place
+from blobmocap.stages.limb_gaps import fill_gaps, fill_limbs, ghost_runs, held_in_place
 
 LH, RH = BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"]
+LF, RF = BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"]
 
 
 def _swing(n: int) -> np.ndarray:
@@ -71,7 +72,7 @@ def test_a_ghost_between_holds_is_dropped_and_the_gap_filled():
     all6[:, RH] = truth + (0.4, 0, 0)
     v6 = np.full((30, 6), 3)
     v6[:, LH] = views
-    out, counts = fill_hands(all6, v6, fps=30.0)
+    out, counts = fill_limbs(all6, v6, fps=30.0)
     assert counts == {"ghost:left_hand": 1, "gap_filled:left_hand": 14}
     np.testing.assert_allclose(out[:, LH], truth, atol=1e-12)
     np.testing.assert_array_equal(out[:, RH], all6[:, RH])  # the other hand was seen throughout
@@ -113,7 +114,7 @@ def test_no_gap_is_carried_towards_a_two_view_point_that_cannot_be_judged():
     all6[:, LH] = xyz
     v6 = np.full((40, 6), 3)
     v6[:, LH] = views
-    out, counts = fill_hands(all6, v6, fps=30.0)
+    out, counts = fill_limbs(all6, v6, fps=30.0)
     assert counts == {}  # nothing carried towards it (nor from it: nothing is fused after)
     np.testing.assert_array_equal(out[:, LH], xyz)
 
@@ -133,7 +134,35 @@ def test_a_hand_a_blob_rule_placed_is_carried_too():
     all6[:, LH], all6[:, RH] = xyz, other
     v6 = np.full((20, 6), 3)
     v6[:, LH] = views
-    out, counts = fill_hands(all6, v6, fps=30.0)
+    out, counts = fill_limbs(all6, v6, fps=30.0)
     assert counts == {"gap_filled:left_hand": 4}
     np.testing.assert_allclose(out[:, LH], truth, atol=1e-12)
     np.testing.assert_array_equal(all6[:, LH], xyz)
+
+
+def test_a_foot_lost_in_a_merge_is_carried_along_its_step():
+    """A crossing step: the swinging right foot, merged with the planted left one in the
+    views, is lost for five frames (held where it was, or placed inside the merge: moved
+    without views). Between the fused frames either side its step is the straight line;
+    a foot lost to the session's end keeps what the fusion gave; no ghost test runs on
+    feet (a two-view foot far off its path stays)."""
+    n = 30
+    step = np.stack([np.zeros(n), -0.02 * np.arange(n), np.full(n, 0.08)], axis=1)  # 2 cm a frame
+    planted = np.tile([0.10, -0.30, 0.08], (n, 1))
+    views = np.full(n, 3)
+    views[10:15] = 0
+    xyz = _as_fused(step, views)
+    xyz[12:14] = planted[12:14]  # placed inside the merged region
+    views[25:] = 0  # lost to the end
+    xyz[25:] = xyz[24]
+    views[20] = 2
+    xyz[20] += (0.0, 0.0, 0.4)  # a two-view point far off the step: kept
+    all6 = np.zeros((n, 6, 3))
+    all6[:, RF], all6[:, LF] = xyz, planted
+    v6 = np.full((n, 6), 3)
+    v6[:, RF] = views
+    out, counts = fill_limbs(all6, v6, fps=30.0)
+    assert counts == {"gap_filled:right_foot": 5}
+    np.testing.assert_allclose(out[10:15, RF], step[10:15], atol=1e-12)
+    np.testing.assert_array_equal(out[15:, RF], xyz[15:])
+    np.testing.assert_array_equal(out[:, LF], planted)

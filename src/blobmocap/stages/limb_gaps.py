@@ -1,5 +1,5 @@
-"""The hands' paths across the frames no view saw them, offline (issue 14: no draw above
-8 cm). **[our choice]**
+"""The hands' and feet's paths across the frames no view saw them, offline (issue 14: no
+draw above 8 cm, swaps). **[our choice]**
 
 METHOD.md §4 holds a blob where it was last seen when fewer than two rays make it. For a
 hand that is the right thing live, where the future is unknown; offline it is not. A hand
@@ -27,7 +27,14 @@ the hand behind is lost for four frames where they pass and reported at the seen
 15 cm off its truth; on the line it is 2 cm off.) Live, with no frame after the gap, the
 blob rules' places stand.
 
-Pure: arrays in, arrays out; ``runtime/offline.py`` applies :func:`fill_hands` to what the
+The feet's gaps are carried the same way (no ghost test: a foot is seldom fused from two
+views by chance, its candidates lie on the floor). A foot is lost where it passes the
+other, merged with it in the views; the fusion holds it, or the blob rules report it
+inside the merged region (``associate.SplitMergedFeet``), and the swinging foot's line
+between the frames either side is its step (docs/accuracy-notes.md, "The feet's gaps
+carried offline").
+
+Pure: arrays in, arrays out; ``runtime/offline.py`` applies :func:`fill_limbs` to what the
 pose stage is given, and ``bench/ik_replay.py`` does the same, so the outputs' blobs3d.csv
 keeps what was perceived.
 """
@@ -39,7 +46,7 @@ import numpy as np
 from blobmocap.conventions import BLOB_INDEX, BLOBS
 from blobmocap.stages.label_continuity import true_runs
 
-__all__ = ["GHOST_MAX_S", "GHOST_OFF_M", "GHOST_VIEWS", "MAX_GAP_S", "fill_gaps", "fill_hands", "ghost_runs", "held_in_place"]
+__all__ = ["GHOST_MAX_S", "GHOST_OFF_M", "GHOST_VIEWS", "MAX_GAP_S", "fill_gaps", "fill_limbs", "ghost_runs", "held_in_place"]
 
 #: s: the longest run of two-view fusions that may be a ghost
 GHOST_MAX_S = 0.1
@@ -52,6 +59,7 @@ GHOST_OFF_M = 0.15
 MAX_GAP_S = 1.0
 
 _HANDS = (BLOB_INDEX["left_hand"], BLOB_INDEX["right_hand"])
+_FEET = (BLOB_INDEX["left_foot"], BLOB_INDEX["right_foot"])
 
 
 def held_in_place(xyz: np.ndarray, views: np.ndarray) -> np.ndarray:
@@ -124,12 +132,13 @@ def fill_gaps(xyz: np.ndarray, missing: np.ndarray, fused: np.ndarray, max_frame
     return out, filled
 
 
-def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float = 1.70) -> tuple[np.ndarray, dict]:
-    """The six blobs of every frame with the hands' ghosts dropped and their gaps filled.
+def fill_limbs(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float = 1.70) -> tuple[np.ndarray, dict]:
+    """The six blobs of every frame with the hands' ghosts dropped and the hands' and
+    feet's gaps filled.
 
     xyz : (F, 6, 3) m, views : (F, 6), as fused (and relabelled) over the session.
-    Returns ``(xyz', counts)``: xyz' a copy with the hands' rows changed;
-    counts ``{"ghost:<hand>": frames, "gap_filled:<hand>": frames}`` (non-zero only).
+    Returns ``(xyz', counts)``: xyz' a copy with the hands' and feet's rows changed;
+    counts ``{"ghost:<hand>": frames, "gap_filled:<hand or foot>": frames}`` (non-zero only).
     """
     xyz = np.array(xyz, dtype=np.float64, copy=True)
     views = np.asarray(views)
@@ -155,4 +164,9 @@ def fill_hands(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float 
         xyz[:, k], filled = fill_gaps(xyz[:, k], missing, anchors, gap_frames)
         if filled.any():
             counts[f"gap_filled:{name}"] = int(filled.sum())
+    for k in _FEET:
+        fused = views[:, k] > 0
+        xyz[:, k], filled = fill_gaps(xyz[:, k], ~fused, fused, gap_frames)
+        if filled.any():
+            counts[f"gap_filled:{BLOBS[k]}"] = int(filled.sum())
     return xyz, counts
