@@ -10,8 +10,9 @@ session and pooled over all frames. With the runner's own settings (the defaults
 reproduces ``output/joints3d.csv`` (the same joints to 1e-9 m on the twelve clips of
 ``bench/accuracy.py`` and ``--held-out``), so its MPJPE is ``bench/accuracy.py``'s.
 
-The runner gives the stage the hands with their ghosts dropped and their gaps filled
-(``stages/limb_gaps.py``; ``--hold-hands``: as fused, held where no view saw them), and a
+The runner gives the stage the hands with their ghosts dropped and the hands' and feet's
+gaps filled (``stages/limb_gaps.py``; ``--hold-hands``: both as fused, held or placed by
+the blob rules where no view saw them), and a
 cuff as NaN where its fusion held it (no rays this frame): a row
 of ``cuffs3d.csv`` whose ``<cuff>_views`` is 0 (in files written before that column, a
 row repeating the previous frame's exactly, which a fused point never does).
@@ -239,7 +240,7 @@ def load_session(root: Path, args) -> Session:
         return Session(root.name, source, height, truth, blobs, hints, None)
     f_b, blobs, b_col, b_data = _points(out / "blobs3d.csv", BLOBS)
     if not getattr(args, "hold_hands", False) and all(f"{b}_views" in b_col for b in BLOBS):
-        # the runner's own: the hands' ghosts dropped and their gaps filled (stages/limb_gaps.py)
+        # the runner's own: the hands' ghosts dropped, the hands' and feet's gaps filled (stages/limb_gaps.py)
         views = np.stack([b_data[:, b_col[f"{b}_views"]] for b in BLOBS], axis=1)
         blobs, _ = fill_limbs(blobs, views, read_session_info(root).fps, height)
     f_c, cuffs, c_col, c_data = _points(out / "cuffs3d.csv", CUFFS)
@@ -436,8 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hint-offset-cm", type=float, default=0.0, help="with --truth-blobs: hints this far up the forearm/shank")
     ap.add_argument("--no-hints", action="store_true", help="feed no wrist/ankle hints")
     ap.add_argument("--hold-hands", action="store_true",
-                    help="give the stage the hands as fused (held where no view saw them), without the runner's "
-                         "ghosts dropped and gaps filled (stages/limb_gaps.py)")
+                    help="give the stage the hands and feet as fused (held where no view saw them), without the "
+                         "runner's ghosts dropped and gaps filled (stages/limb_gaps.py)")
     ap.add_argument("--no-slices", action="store_true",
                     help="calibrate without output/slices.csv (the shoulders' breadth from the wrists' reach)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed (--truth-blobs)")

@@ -394,8 +394,9 @@ def process_session(root: Path, cfg: ProcessConfig = ProcessConfig()) -> RunSumm
         kept_b3 = perception.b3
         kept_blobs2d = perception.blobs2d
         if kept_b3:
-            # the hands across the frames no view saw them: ghosts dropped, gaps carried
-            # in a straight line (stages/limb_gaps.py), for the pose stage only
+            # the hands and feet across the frames no view saw them: the hands' ghosts
+            # dropped, gaps carried in a straight line (stages/limb_gaps.py), for the pose
+            # stage only
             filled, gap_counts = fill_limbs(np.stack([b.xyz for b in kept_b3]), np.stack([b.views for b in kept_b3]),
                                             fps, height)
             if gap_counts:
