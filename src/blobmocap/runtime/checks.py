@@ -102,10 +102,9 @@ def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, l
     """The hands and feet unlocated, or located from two views only, on many frames before
     backgrounds that dim to their colour (the module's docstring)."""
     n = checks.frames
-    share = checks.unlocated / n
-    weak = share + checks.two_views / n
+    share, two = checks.unlocated / n, checks.two_views / n
     limbs = [BLOB_INDEX[name] for name in ("left_hand", "right_hand", "left_foot", "right_foot")]
-    often = [b for b in limbs if checks.seen_2d[b] and (share[b] > UNSEEN_SHARE or weak[b] > TWO_VIEW_SHARE)]
+    often = [b for b in limbs if checks.seen_2d[b] and (share[b] > UNSEEN_SHARE or share[b] + two[b] > TWO_VIEW_SHARE)]
     if not often or not backgrounds or lut is None:
         return
     looks = {cam: shadow_lookalikes(bg, lut) for cam, bg in backgrounds.items()}
@@ -117,7 +116,7 @@ def _warn_lookalikes(summary, checks: SessionChecks, backgrounds: dict | None, l
         where = ", ".join(f"{cam} {100 * v:.0f} %" for cam, v in cams.items())
         summary.count(f"shadow_lookalike:{name}")
         summary.warn(f"{name} not located in 3-D on {100 * share[b]:.0f} % of the {n} frames and from two views "
-                     f"only on {100 * (weak[b] - share[b]):.0f} %: the background, "
+                     f"only on {100 * two[b]:.0f} %: the background, "
                      f"dimmed, has the {cls!r} colour ({where} of its pixels), and {cls} before it passes for the "
                      "subject's shadow there; a floor or wall of another colour avoids it")
 

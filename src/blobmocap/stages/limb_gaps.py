@@ -146,27 +146,23 @@ def fill_limbs(xyz: np.ndarray, views: np.ndarray, fps: float, stature_m: float 
     gap_frames = max(1, round(MAX_GAP_S * fps))
     off = GHOST_OFF_M * stature_m / 1.70
     counts: dict[str, int] = {}
-    for k in _HANDS:
+    for k in (*_HANDS, *_FEET):
         name = BLOBS[k]
-        held = held_in_place(xyz[:, k], views[:, k])
         fused = views[:, k] > 0
         missing = ~fused
-        ghosts, unjudged = ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off)
-        for a, b in ghosts:
-            missing[a:b] = True
-            fused[a:b] = False
-            counts[f"ghost:{name}"] = counts.get(f"ghost:{name}", 0) + (b - a)
-        # a run that may be a ghost, with no path on one side to tell, is kept as fused but
-        # carries no gap towards itself
         anchors = fused.copy()
-        for a, b in unjudged:
-            anchors[a:b] = False
+        if k in _HANDS:  # the feet have no ghost test (the module's docstring)
+            held = held_in_place(xyz[:, k], views[:, k])
+            ghosts, unjudged = ghost_runs(xyz[:, k], views[:, k], held, ghost_frames, off_m=off)
+            for g0, g1 in ghosts:
+                missing[g0:g1] = True
+                anchors[g0:g1] = False
+                counts[f"ghost:{name}"] = counts.get(f"ghost:{name}", 0) + (g1 - g0)
+            # a run that may be a ghost, with no path on one side to tell, is kept as fused
+            # but carries no gap towards itself
+            for u0, u1 in unjudged:
+                anchors[u0:u1] = False
         xyz[:, k], filled = fill_gaps(xyz[:, k], missing, anchors, gap_frames)
         if filled.any():
             counts[f"gap_filled:{name}"] = int(filled.sum())
-    for k in _FEET:
-        fused = views[:, k] > 0
-        xyz[:, k], filled = fill_gaps(xyz[:, k], ~fused, fused, gap_frames)
-        if filled.any():
-            counts[f"gap_filled:{BLOBS[k]}"] = int(filled.sum())
     return xyz, counts

@@ -556,14 +556,14 @@ class Track2D:
         if self._floor is None:
             return self._no_near
         out = []
-        s = self.scale
-        for b in _SOCK_BLOBS:  # (Python floats: this runs on every frame of every view)
+        feet = list(_SOCK_BLOBS)
+        priors = self._to_internal(prior_uv[feet]).tolist() if prior_uv is not None else [None] * len(feet)
+        for b, q in zip(feet, priors):  # (Python floats: this runs on every frame of every view)
             (pu, pv), (vu, vv) = self.prev[b].tolist(), self.vel[b].tolist()
             u, v = pu + vu, pv + vv
-            if prior_uv is not None:  # _to_internal, coordinate by coordinate where finite
-                qu, qv = prior_uv[b].tolist()
-                u = (qu + 0.5) * s - 0.5 if math.isfinite(qu) else u
-                v = (qv + 0.5) * s - 0.5 if math.isfinite(qv) else v
+            if q is not None:  # the prior where it is finite, coordinate by coordinate
+                u = q[0] if math.isfinite(q[0]) else u
+                v = q[1] if math.isfinite(q[1]) else v
             if math.isfinite(u) and math.isfinite(v):
                 x, y = int(round(u)), int(round(v))
                 if 0 <= x < self.int_w and 0 <= y < self.int_h:
